@@ -1,0 +1,194 @@
+"""The UR5 as a Pinocchio model: kinematics, rigid-body dynamics, the controller's nominal model.
+
+The Pinocchio model is built directly from a :class:`~ur5_smfc.core.robot.RobotParameters`
+DH chain (no URDF): joint i rotates about the z axis of DH frame i-1, so its placement in
+joint i-1's frame is the fixed part Tz(d) Tx(a) Rx(alpha) of link i-1's transform, and the
+inertia of link i, given in DH frame i, is moved into joint i's frame. The flange is an
+operational frame on joint 6 at the fixed part of link 6's transform, so
+``forward_kinematics`` is the product of the paper's eq. (6) matrices (eq. 7).
+
+Dynamics follow eq. (1) without friction: M(q) qdd + C(q, qd) qd + G(q) = tau.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from ur5_smfc.core.errors import ConfigurationError
+from ur5_smfc.core.robot import JOINT_NAMES, N_JOINTS, RobotParameters
+
+__all__ = ["FLANGE_FRAME", "Ur5Model", "NominalModel"]
+
+#: Name of the flange operational frame in the Pinocchio model.
+FLANGE_FRAME = "flange"
+
+_LOWER = np.tril_indices(N_JOINTS, -1)
+
+
+def _se3(transform: np.ndarray) -> pin.SE3:
+    return pin.SE3(np.ascontiguousarray(transform[:3, :3]), np.ascontiguousarray(transform[:3, 3]))
+
+
+def _build_pinocchio_model(params: RobotParameters) -> tuple[pin.Model, int]:
+    """A Pinocchio model of the DH chain with the inertial data of ``params``."""
+    model = pin.Model()
+    model.name = f"ur5_{params.name}"
+    model.gravity = pin.Motion(np.asarray(params.gravity_m_s2), np.zeros(3))
+    parent = 0
+    placement = np.eye(4)
+    for i, name in enumerate(JOINT_NAMES):
+        joint_id = model.addJoint(parent, pin.JointModelRZ(), _se3(placement), name)
+        lim = params.limits
+        model.upperPositionLimit[joint_id - 1] = lim.position_upper_rad[i]
+        model.lowerPositionLimit[joint_id - 1] = lim.position_lower_rad[i]
+        model.velocityLimit[joint_id - 1] = lim.speed_rad_s[i]
+        model.effortLimit[joint_id - 1] = lim.torque_nm[i]
+        fixed = params.dh.fixed_transform(i)  # DH frame i in joint i's frame
+        link = params.links[i]
+        rot = fixed[:3, :3]
+        com = rot @ link.com_m + fixed[:3, 3]
+        inertia = rot @ link.inertia_kgm2 @ rot.T
+        model.appendBodyToJoint(joint_id, pin.Inertia(link.mass_kg, com, inertia), pin.SE3.Identity())
+        parent, placement = joint_id, fixed
+    frame_id = model.addFrame(pin.Frame(FLANGE_FRAME, parent, _se3(placement), pin.FrameType.OP_FRAME))
+    return model, frame_id
+
+
+def _check_vector(name: str, value: np.ndarray) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (N_JOINTS,):
+        raise ValueError(f"{name} must have shape ({N_JOINTS},), got {arr.shape}")
+    return arr
+
+
+class Ur5Model:
+    """Kinematics and dynamics of one UR5 parameter set (Pinocchio ``model``/``data`` built once).
+
+    All arrays are numpy, SI units, joint order as :data:`~ur5_smfc.core.robot.JOINT_NAMES`.
+    Results are fresh arrays (never views of Pinocchio's workspace).
+    """
+
+    def __init__(self, params: RobotParameters) -> None:
+        """Build the Pinocchio model and its data from ``params``."""
+        self.params = params
+        self.model, self.flange_frame_id = _build_pinocchio_model(params)
+        self.data = self.model.createData()
+
+    # -- kinematics -------------------------------------------------------------------------
+    def forward_kinematics(self, q: np.ndarray) -> np.ndarray:
+        """Flange pose in the DH base frame, 4x4 homogeneous [m] (eq. 7)."""
+        q = _check_vector("q", q)
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return self.data.oMf[self.flange_frame_id].homogeneous.copy()
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Geometric Jacobian of the flange, base-frame axes, rows (linear; angular), 6x6.
+
+        Maps qd [rad/s] to the flange origin's linear velocity [m/s] and the angular
+        velocity [rad/s], both in the base frame.
+        """
+        q = _check_vector("q", q)
+        return pin.computeFrameJacobian(
+            self.model, self.data, q, self.flange_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        ).copy()
+
+    def pose_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Both :meth:`forward_kinematics` and :meth:`jacobian` from one kinematics pass."""
+        q = _check_vector("q", q)
+        jac = pin.computeFrameJacobian(
+            self.model, self.data, q, self.flange_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        ).copy()
+        pin.updateFramePlacement(self.model, self.data, self.flange_frame_id)
+        return self.data.oMf[self.flange_frame_id].homogeneous.copy(), jac
+
+    # -- dynamics (eq. 1, no friction) ------------------------------------------------------
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia M(q) [kg m^2], symmetric positive definite (6x6)."""
+        q = _check_vector("q", q)
+        mass = pin.crba(self.model, self.data, q).copy()
+        # crba computes the upper triangle; mirror it so the result is exactly symmetric.
+        mass[_LOWER] = mass.T[_LOWER]
+        return mass
+
+    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Coriolis and centrifugal torques C(q, qd) qd [N m] (6,)."""
+        q, qd = _check_vector("q", q), _check_vector("qd", qd)
+        return pin.nonLinearEffects(self.model, self.data, q, qd) - pin.computeGeneralizedGravity(
+            self.model, self.data, q
+        )
+
+    def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The Coriolis matrix C(q, qd) of eq. (4)-(5) (Christoffel symbols), 6x6 [kg m^2/s]."""
+        q, qd = _check_vector("q", q), _check_vector("qd", qd)
+        return pin.computeCoriolisMatrix(self.model, self.data, q, qd).copy()
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Gravity torques G(q) = dP/dq [N m] (6,): the torque gravity demands of the motors."""
+        q = _check_vector("q", q)
+        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """tau = M(q) qdd + C(q, qd) qd + G(q) [N m] (recursive Newton-Euler, no friction)."""
+        q, qd, qdd = _check_vector("q", q), _check_vector("qd", qd), _check_vector("qdd", qdd)
+        return pin.rnea(self.model, self.data, q, qd, qdd).copy()
+
+    def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """qdd = M(q)^-1 (tau - C(q, qd) qd - G(q)) [rad/s^2] (articulated-body algorithm)."""
+        q, qd, tau = _check_vector("q", q), _check_vector("qd", qd), _check_vector("tau", tau)
+        return pin.aba(self.model, self.data, q, qd, tau).copy()
+
+    # -- energy -----------------------------------------------------------------------------
+    def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
+        """K = qd^T M(q) qd / 2 [J] (eq. 2)."""
+        q, qd = _check_vector("q", q), _check_vector("qd", qd)
+        return float(pin.computeKineticEnergy(self.model, self.data, q, qd))
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Gravitational potential energy P(q) [J], zero at the base origin's height."""
+        q = _check_vector("q", q)
+        return float(pin.computePotentialEnergy(self.model, self.data, q))
+
+
+class NominalModel:
+    """The controller's model: the true model with every element of M, C qd and G scaled.
+
+    Each element of M(q), of the vector C(q, qd) qd and of G(q) is multiplied by its own
+    factor, drawn once from a uniform distribution on [1 - e, 1 + e] (e =
+    ``max_relative_error``, 0.1 by default as in the paper) with ``seed``; the factors of M
+    are drawn for the upper triangle and mirrored so that M_n stays symmetric.
+    ``max_relative_error=0`` gives the exact model.
+
+    Attributes:
+        model: the true model being perturbed.
+        mass_scale: 6x6 symmetric factors of M.
+        coriolis_scale, gravity_scale: (6,) factors of C qd and G.
+    """
+
+    def __init__(self, model: Ur5Model, seed: int | None = 0, max_relative_error: float = 0.1) -> None:
+        """Draw the scaling factors once from ``seed``."""
+        if not (np.isfinite(max_relative_error) and 0.0 <= max_relative_error < 1.0):
+            raise ConfigurationError("max_relative_error", max_relative_error, "a value in [0, 1)")
+        self.model = model
+        self.seed = seed
+        self.max_relative_error = float(max_relative_error)
+        rng = np.random.default_rng(seed)
+        e = self.max_relative_error
+        upper = np.triu(rng.uniform(1.0 - e, 1.0 + e, size=(N_JOINTS, N_JOINTS)))
+        self.mass_scale = upper + np.triu(upper, 1).T
+        self.coriolis_scale = rng.uniform(1.0 - e, 1.0 + e, size=N_JOINTS)
+        self.gravity_scale = rng.uniform(1.0 - e, 1.0 + e, size=N_JOINTS)
+        for arr in (self.mass_scale, self.coriolis_scale, self.gravity_scale):
+            arr.setflags(write=False)
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Nominal M_n(q) [kg m^2] (eq. 27), symmetric."""
+        return self.mass_scale * self.model.mass_matrix(q)
+
+    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Nominal C_n(q, qd) qd [N m] (eq. 27)."""
+        return self.coriolis_scale * self.model.coriolis(q, qd)
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Nominal G_n(q) [N m] (eq. 27)."""
+        return self.gravity_scale * self.model.gravity(q)

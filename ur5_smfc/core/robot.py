@@ -1,0 +1,385 @@
+"""UR5 parameter sets: DH kinematics, Kufieta's Model C inertial data, friction and limits.
+
+Every number comes from ``reference/ur5-facts.md``. Three kinematic sets exist:
+
+- ``paper``: the DH values printed in the paper's eq. (6);
+- ``ur5_cb3``: the official UR5 (CB3) calibration-free values;
+- ``kufieta_model_c``: the values of Kufieta's 2014 UR5 model (the dynamics the paper uses).
+
+All three share the inertial data of Kufieta's "Model C": link masses, centres of mass in
+each DH link frame, and inertia tensors computed here from homogeneous cylinders moved to
+the link's centre of mass with the parallel-axis theorem (never typed-in tensors).
+
+The friction of the simulated plant (Kufieta's dead-zone Coulomb-plus-viscous model) and
+the joint limits of a UR5 CB3 are part of each set; the controller never sees the friction.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from ur5_smfc.core.errors import ConfigurationError
+
+__all__ = [
+    "JOINT_NAMES",
+    "N_JOINTS",
+    "PARAMETER_SET_NAMES",
+    "DhParameters",
+    "Cylinder",
+    "LinkInertia",
+    "FrictionParameters",
+    "JointLimits",
+    "RobotParameters",
+    "kufieta_model_c_links",
+    "robot_parameters",
+]
+
+#: Joint names and order as in ros2_control and the UR driver.
+JOINT_NAMES: tuple[str, ...] = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+N_JOINTS = 6
+
+#: Names accepted by :func:`robot_parameters`.
+PARAMETER_SET_NAMES: tuple[str, ...] = ("paper", "ur5_cb3", "kufieta_model_c")
+
+
+def _frozen_array(value: object, shape: tuple[int, ...], key: str) -> np.ndarray:
+    """Return ``value`` as a read-only float array of ``shape`` or raise ConfigurationError."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ConfigurationError(key, value, f"an array of numbers with shape {shape}") from exc
+    if arr.shape != shape:
+        raise ConfigurationError(key, value, f"shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigurationError(key, value, "finite values")
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class DhParameters:
+    """Standard Denavit-Hartenberg chain: T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i).
+
+    Attributes:
+        d_m: link offsets d_1..d_6 [m].
+        a_m: link lengths a_1..a_6 [m].
+        alpha_rad: link twists alpha_1..alpha_6 [rad].
+    """
+
+    d_m: np.ndarray
+    a_m: np.ndarray
+    alpha_rad: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("d_m", "a_m", "alpha_rad"):
+            object.__setattr__(self, name, _frozen_array(getattr(self, name), (N_JOINTS,), f"dh.{name}"))
+
+    def link_transform(self, i: int, theta_rad: float) -> np.ndarray:
+        """The 4x4 transform from DH frame i-1 to frame i (i in 0..5) at joint angle theta [rad]."""
+        ct, st = np.cos(theta_rad), np.sin(theta_rad)
+        ca, sa = np.cos(self.alpha_rad[i]), np.sin(self.alpha_rad[i])
+        a, d = self.a_m[i], self.d_m[i]
+        return np.array(
+            [
+                [ct, -st * ca, st * sa, a * ct],
+                [st, ct * ca, -ct * sa, a * st],
+                [0.0, sa, ca, d],
+                [0.0, 0.0, 0.0, 1.0],
+            ]
+        )
+
+    def fixed_transform(self, i: int) -> np.ndarray:
+        """The joint-independent part Tz(d_i) Tx(a_i) Rx(alpha_i) of link i's transform (4x4)."""
+        return self.link_transform(i, 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class Cylinder:
+    """A homogeneous solid cylinder, one piece of a link's inertia model.
+
+    Attributes:
+        height_m: length along its axis [m].
+        radius_m: radius [m].
+        offset_m: centre of the cylinder relative to the link's centre of mass, link frame [m].
+        mass_kg: mass [kg].
+        axis: the link-frame axis the cylinder's axis is parallel to.
+    """
+
+    height_m: float
+    radius_m: float
+    offset_m: np.ndarray
+    mass_kg: float
+    axis: Literal["x", "y", "z"]
+
+    def __post_init__(self) -> None:
+        if not (self.height_m > 0 and self.radius_m > 0):
+            raise ConfigurationError("cylinder.height_m/radius_m", (self.height_m, self.radius_m), "positive sizes")
+        if not self.mass_kg > 0:
+            raise ConfigurationError("cylinder.mass_kg", self.mass_kg, "a positive mass")
+        if self.axis not in ("x", "y", "z"):
+            raise ConfigurationError("cylinder.axis", self.axis, "'x', 'y' or 'z'")
+        object.__setattr__(self, "offset_m", _frozen_array(self.offset_m, (3,), "cylinder.offset_m"))
+
+    def inertia_about_own_centre(self) -> np.ndarray:
+        """Inertia tensor [kg m^2] about the cylinder's centre, link-frame axes.
+
+        I_axis = m r^2 / 2 and I_side = m (3 r^2 + h^2) / 12.
+        """
+        m, r, h = self.mass_kg, self.radius_m, self.height_m
+        i_axis = m * r**2 / 2.0
+        i_side = m * (3.0 * r**2 + h**2) / 12.0
+        diag = np.full(3, i_side)
+        diag["xyz".index(self.axis)] = i_axis
+        return np.diag(diag)
+
+    def inertia_about_link_centre(self) -> np.ndarray:
+        """Inertia tensor [kg m^2] about the link's centre of mass (parallel-axis theorem).
+
+        I = I_own + m (|d|^2 I_3 - d d^T) with d the offset from the link centre of mass.
+        """
+        d = self.offset_m
+        return self.inertia_about_own_centre() + self.mass_kg * (d @ d * np.eye(3) - np.outer(d, d))
+
+
+@dataclass(frozen=True, eq=False)
+class LinkInertia:
+    """Inertial parameters of one link, expressed in its DH link frame.
+
+    Attributes:
+        mass_kg: link mass [kg].
+        com_m: centre of mass in the DH link frame [m].
+        inertia_kgm2: inertia tensor about the centre of mass, DH link-frame axes [kg m^2].
+    """
+
+    mass_kg: float
+    com_m: np.ndarray
+    inertia_kgm2: np.ndarray
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.mass_kg) and self.mass_kg > 0):
+            raise ConfigurationError("link.mass_kg", self.mass_kg, "a positive, finite mass [kg]")
+        object.__setattr__(self, "com_m", _frozen_array(self.com_m, (3,), "link.com_m"))
+        inertia = _frozen_array(self.inertia_kgm2, (3, 3), "link.inertia_kgm2")
+        if not np.allclose(inertia, inertia.T, rtol=0.0, atol=1e-12):
+            raise ConfigurationError("link.inertia_kgm2", inertia.tolist(), "a symmetric tensor")
+        eig = np.linalg.eigvalsh(inertia)
+        if eig[0] <= 0.0:
+            raise ConfigurationError("link.inertia_kgm2", inertia.tolist(), "a positive-definite tensor")
+        # Principal moments of a physical body satisfy the triangle inequality.
+        if eig[2] > eig[0] + eig[1] + 1e-12:
+            raise ConfigurationError(
+                "link.inertia_kgm2", inertia.tolist(), "principal moments obeying the triangle inequality"
+            )
+        object.__setattr__(self, "inertia_kgm2", inertia)
+
+    @classmethod
+    def from_cylinders(cls, com_m: np.ndarray, cylinders: tuple[Cylinder, ...]) -> "LinkInertia":
+        """A link made of homogeneous cylinders: the mass is their sum, the tensor their
+        tensors moved to the link's centre of mass.
+
+        Args:
+            com_m: the link's centre of mass in its DH frame [m].
+            cylinders: the pieces, with offsets relative to that centre of mass.
+        """
+        if not cylinders:
+            raise ConfigurationError("link.cylinders", cylinders, "at least one cylinder")
+        mass = float(sum(c.mass_kg for c in cylinders))
+        inertia = sum((c.inertia_about_link_centre() for c in cylinders), np.zeros((3, 3)))
+        return cls(mass_kg=mass, com_m=com_m, inertia_kgm2=inertia)
+
+
+FrictionModel = Literal["kufieta", "tanh", "none"]
+
+
+@dataclass(frozen=True, eq=False)
+class FrictionParameters:
+    """Joint friction of the simulated plant (never known to the controller).
+
+    ``kufieta`` (default): after a dead zone of +-``dead_zone_rad_s`` on the joint velocity v,
+    tau_f = Fc sign(v_dz) + Fv v_dz with v_dz = v - dead_zone sign(v); zero inside it. With
+    Fc = Fv = F this is Kufieta's F sign(v_dz) (1 + |v_dz|).
+    ``tanh``: tau_f = Fc tanh(v / tanh_velocity_rad_s) + Fv v, a smooth identification-style
+    model (Kovincic et al., Gaz and De Luca).
+    ``none``: no friction.
+
+    Attributes:
+        coulomb_nm: Coulomb part Fc per joint [N m].
+        viscous_nms: viscous part Fv per joint [N m s/rad].
+        dead_zone_rad_s: half-width of the dead zone [rad/s] (``kufieta``).
+        tanh_velocity_rad_s: velocity scale of the tanh smoothing [rad/s] (``tanh``).
+        model: which model.
+    """
+
+    coulomb_nm: np.ndarray
+    viscous_nms: np.ndarray
+    dead_zone_rad_s: float = 0.02
+    tanh_velocity_rad_s: float = 0.01
+    model: FrictionModel = "kufieta"
+
+    def __post_init__(self) -> None:
+        for name in ("coulomb_nm", "viscous_nms"):
+            arr = _frozen_array(getattr(self, name), (N_JOINTS,), f"friction.{name}")
+            if np.any(arr < 0):
+                raise ConfigurationError(f"friction.{name}", arr.tolist(), "non-negative values")
+            object.__setattr__(self, name, arr)
+        if not (np.isfinite(self.dead_zone_rad_s) and self.dead_zone_rad_s >= 0):
+            raise ConfigurationError("friction.dead_zone_rad_s", self.dead_zone_rad_s, "a finite value >= 0 [rad/s]")
+        if not (np.isfinite(self.tanh_velocity_rad_s) and self.tanh_velocity_rad_s > 0):
+            raise ConfigurationError(
+                "friction.tanh_velocity_rad_s", self.tanh_velocity_rad_s, "a finite value > 0 [rad/s]"
+            )
+        if self.model not in ("kufieta", "tanh", "none"):
+            raise ConfigurationError("friction.model", self.model, "'kufieta', 'tanh' or 'none'")
+
+    def with_model(self, model: FrictionModel) -> "FrictionParameters":
+        """The same coefficients under another friction model."""
+        return FrictionParameters(
+            self.coulomb_nm, self.viscous_nms, self.dead_zone_rad_s, self.tanh_velocity_rad_s, model
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class JointLimits:
+    """Actuator and range limits of the arm.
+
+    Attributes:
+        torque_nm: maximum joint torque magnitude [N m].
+        speed_rad_s: maximum joint speed magnitude [rad/s].
+        position_lower_rad, position_upper_rad: joint range [rad].
+    """
+
+    torque_nm: np.ndarray
+    speed_rad_s: np.ndarray
+    position_lower_rad: np.ndarray
+    position_upper_rad: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("torque_nm", "speed_rad_s", "position_lower_rad", "position_upper_rad"):
+            object.__setattr__(self, name, _frozen_array(getattr(self, name), (N_JOINTS,), f"limits.{name}"))
+        for name in ("torque_nm", "speed_rad_s"):
+            if np.any(getattr(self, name) <= 0):
+                raise ConfigurationError(f"limits.{name}", getattr(self, name).tolist(), "positive values")
+        if np.any(self.position_lower_rad >= self.position_upper_rad):
+            raise ConfigurationError(
+                "limits.position_lower_rad", self.position_lower_rad.tolist(), "values below position_upper_rad"
+            )
+
+
+@dataclass(frozen=True, eq=False)
+class RobotParameters:
+    """Everything that defines one simulated UR5.
+
+    Attributes:
+        name: parameter-set name.
+        dh: kinematic chain.
+        links: inertial data of links 1..6, each in its DH link frame.
+        gravity_m_s2: gravity in the base frame [m/s^2].
+        friction: plant friction.
+        limits: actuator and range limits.
+    """
+
+    name: str
+    dh: DhParameters
+    links: tuple[LinkInertia, ...]
+    gravity_m_s2: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
+    friction: FrictionParameters = field(default_factory=lambda: _KUFIETA_FRICTION)
+    limits: JointLimits = field(default_factory=lambda: _UR5_LIMITS)
+
+    def __post_init__(self) -> None:
+        if len(self.links) != N_JOINTS or not all(isinstance(k, LinkInertia) for k in self.links):
+            raise ConfigurationError("links", self.links, f"{N_JOINTS} LinkInertia entries")
+        object.__setattr__(self, "links", tuple(self.links))
+        object.__setattr__(self, "gravity_m_s2", _frozen_array(self.gravity_m_s2, (3,), "gravity_m_s2"))
+
+
+_MM = 1e-3
+
+_DH_SETS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    # name: (d_1..d_6, a_1..a_6) [m]
+    "paper": ((0.08916, 0.0, 0.0, 0.1092, 0.0947, 0.0823), (0.0, -0.425, -0.392, 0.0, 0.0, 0.0)),
+    "ur5_cb3": ((0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823), (0.0, -0.425, -0.39225, 0.0, 0.0, 0.0)),
+    "kufieta_model_c": ((0.0892, 0.0, 0.0, 0.109, 0.093, 0.082), (0.0, -0.425, -0.39243, 0.0, 0.0, 0.0)),
+}
+_ALPHA = (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)
+
+
+def _cyl(h_mm: float, r_mm: float, offset_mm: tuple[float, float, float], m_kg: float, axis: str) -> Cylinder:
+    return Cylinder(h_mm * _MM, r_mm * _MM, np.array(offset_mm) * _MM, m_kg, axis)  # type: ignore[arg-type]
+
+
+def kufieta_model_c_links() -> tuple[LinkInertia, ...]:
+    """Kufieta's Model C links 1..6: centres of mass [mm in the facts] and cylinder data."""
+    com_mm = [
+        (0.0, -25.61, 1.93),
+        (212.5, 0.0, 113.36),
+        (119.93, 0.0, 26.5),
+        (0.0, -1.8, 16.34),
+        (0.0, 1.8, 16.34),
+        (0.0, 0.0, -1.159),
+    ]
+    wrist = (_cyl(48.46, 38.4, (0, 0, 9.43), 1.0, "z"), _cyl(56.54, 38.4, (0, 0, -43.07), 0.219, "z"))
+    cylinders = [
+        (_cyl(54.19, 58.9, (0, -12.29, 0), 3.0, "y"), _cyl(75.81, 58.9, (0, 52.71, 0), 0.7, "y")),
+        (
+            _cyl(54.19, 58.9, (-212.5, 0, -16.26), 3.0, "z"),
+            _cyl(75.81, 58.9, (-212.5, 0, 48.74), 0.7, "z"),
+            _cyl(307.2, 43.0, (0, 0, 21.64), 0.993, "x"),
+            _cyl(54.19, 58.9, (212.5, 0, -16.26), 3.0, "z"),
+            _cyl(75.81, 58.9, (212.5, 0, 48.74), 0.7, "z"),
+        ),
+        (
+            _cyl(48.46, 38.4, (-119.93, 0, 19.27), 1.0, "z"),
+            _cyl(56.54, 38.4, (-119.93, 0, -33.23), 0.219, "z"),
+            _cyl(294.7, 37.6, (65.82, 0, -9.0), 0.686, "x"),
+            _cyl(52.75, 58.9, (272.07, 0, 17.12), 0.1, "z"),
+            _cyl(37.3, 58.9, (272.07, 0, -27.9), 0.27, "z"),
+        ),
+        wrist,
+        wrist,
+        (_cyl(35.0, 38.4, (0, 0, 0), 0.1879, "z"),),
+    ]
+    return tuple(
+        LinkInertia.from_cylinders(np.array(c) * _MM, cyl) for c, cyl in zip(com_mm, cylinders, strict=True)
+    )
+
+
+#: Kufieta's plant friction: F = (7.2, 5.5, 5.7, 0.7, 0.7, 0.65), Coulomb [N m] = viscous [N m s/rad].
+_KUFIETA_F = (7.2, 5.5, 5.7, 0.7, 0.7, 0.65)
+_KUFIETA_FRICTION = FrictionParameters(coulomb_nm=_KUFIETA_F, viscous_nms=_KUFIETA_F, dead_zone_rad_s=0.02)
+
+#: UR5 CB3: torque 150/150/150/28/28/28 N m; 180 deg/s; +-2 pi, the elbow +-pi (ur_description).
+_UR5_LIMITS = JointLimits(
+    torque_nm=(150.0, 150.0, 150.0, 28.0, 28.0, 28.0),
+    speed_rad_s=(np.pi,) * N_JOINTS,
+    position_lower_rad=(-2 * np.pi, -2 * np.pi, -np.pi, -2 * np.pi, -2 * np.pi, -2 * np.pi),
+    position_upper_rad=(2 * np.pi, 2 * np.pi, np.pi, 2 * np.pi, 2 * np.pi, 2 * np.pi),
+)
+
+
+def robot_parameters(name: str = "paper") -> RobotParameters:
+    """The named parameter set: ``"paper"``, ``"ur5_cb3"`` or ``"kufieta_model_c"``.
+
+    The kinematics differ between sets; the inertial data (Kufieta's Model C), the plant
+    friction and the limits are shared.
+
+    Raises:
+        ConfigurationError: for an unknown name.
+    """
+    if name not in _DH_SETS:
+        raise ConfigurationError("robot", name, f"one of {', '.join(PARAMETER_SET_NAMES)}")
+    d, a = _DH_SETS[name]
+    return RobotParameters(
+        name=name,
+        dh=DhParameters(d_m=d, a_m=a, alpha_rad=_ALPHA),
+        links=kufieta_model_c_links(),
+    )
