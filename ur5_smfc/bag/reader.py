@@ -1,0 +1,970 @@
+"""Read rosbag2 MCAP bags without ROS: topics, messages and numpy extraction of the stack's types.
+
+Nothing on this path imports rclpy: reading is rosbags' :class:`~rosbags.highlevel.AnyReader`
+(message definitions come from the bag itself, so no typestore or ROS install is needed)
+plus the ``mcap`` package's record parsers for the recovery scan.
+
+Damage. A bag that is missing, truncated or corrupt gives a :class:`BagReadError` that names
+the file at fault and what is wrong: a directory without metadata.yaml, an MCAP file without
+its footer (the recording was cut short), a bad magic, a damaged record found while
+reading. Nothing is silently skipped.
+
+Recovery (after SIGKILL, power loss or a full disk). :class:`~ur5_smfc.bag.writer.BagWriter`
+writes complete, CRC-checked MCAP chunks and flushes each to the OS as it closes it; only
+``close()`` writes the MCAP summary, footer and metadata.yaml. A killed recording is
+therefore a directory with no metadata.yaml and an ``.mcap`` file that is a valid MCAP data
+section cut off somewhere after the last complete chunk. :func:`recover_bag` walks that
+file record by record from the start (``mcap``'s non-seeking parsers, no index needed):
+it checks every record's framing against the file size, parses schemas and channels,
+verifies each chunk's CRC and decompressed size, and stops at the first record that is
+truncated or damaged (a DataEnd record or the footer ends the scan of a complete file).
+Every message of the records before that point, which is every chunk but at most the one
+being written at the time of the kill, is rewritten into a new, complete bag directory
+with its metadata.yaml (``custom_data`` says where it came from and why); the damaged bag
+is never modified. ``BagReader(path, recover=True)`` does this into a temporary directory
+when the strict open or a full verification pass fails, warns with a
+:class:`BagRecoveryWarning` that states what was lost, and then reads the recovered copy
+through the same code as any other bag. rosbags itself cannot read a file without its
+footer (it seeks to the end first), and ``mcap``'s stream reader reads short records
+without complaint, hence the explicit framing checks here. Files written by rosbags' own
+writer carry no chunk CRCs, so for those only structural damage is detected.
+"""
+
+from __future__ import annotations
+
+import shutil
+import struct
+import tempfile
+import warnings
+import zlib
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+from types import TracebackType
+from typing import Any, BinaryIO, Literal
+
+import numpy as np
+import yaml
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Header, Message, Schema
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag2 import ReaderError
+from rosbags.serde import SerdeError
+from rosbags.typesys import TypesysError, get_types_from_idl, get_types_from_msg
+from rosbags.typesys.store import Typestore
+
+from ur5_smfc.bag.errors import BagReadError, BagRecoveryWarning, BagWriteError
+from ur5_smfc.bag.writer import BagWriter, jazzy_typestore
+
+__all__ = [
+    "DEFAULT_JOINT_NAMES",
+    "BagMessage",
+    "BagReader",
+    "DiagnosticStatusSeries",
+    "JointStateSeries",
+    "JointTrajectorySeries",
+    "PoseSeries",
+    "RawBagMessage",
+    "RecoveryReport",
+    "TopicSummary",
+    "recover_bag",
+]
+
+DEFAULT_JOINT_NAMES: tuple[str, ...] = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
+"""UR5 joint names in the ros2_control / UR driver order used for every (N, 6) array."""
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+_FOOTER_BYTES = 9 + 20 + len(MCAP_MAGIC)  # footer record (opcode, length, 8+8+4) + magic
+_RECORD_HEADER = struct.Struct("<BQ")
+
+# Errors that, raised while reading, mean the file content is damaged.
+_DAMAGE_ERRORS: tuple[type[BaseException], ...] = (
+    AnyReaderError,
+    ReaderError,
+    SerdeError,
+    TypesysError,
+    McapError,
+    struct.error,
+    EOFError,
+    ValueError,
+    IndexError,
+    KeyError,
+    zlib.error,
+)
+
+
+@dataclass(frozen=True)
+class TopicSummary:
+    """One topic of a bag: name, message type, message count and type hash (RIHS01)."""
+
+    name: str
+    msgtype: str
+    count: int
+    type_hash: str
+
+
+@dataclass(frozen=True)
+class RawBagMessage:
+    """One serialized message: topic, type, receive time [ns] and CDR bytes."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    data: bytes
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One deserialized message (a rosbags message dataclass) with its receive time [ns]."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    message: Any
+
+
+@dataclass(frozen=True)
+class JointStateSeries:
+    """sensor_msgs/JointState messages of one topic as arrays, joints in ``joint_names`` order.
+
+    Attributes:
+        joint_names: column order of the (N, n_joints) arrays.
+        log_time_ns: receive time of each message [ns], shape (N,).
+        stamp_ns: header stamp [ns], shape (N,), exact (use it to pair messages).
+        stamp_s: header stamp [s], shape (N,).
+        position: joint positions [rad], (N, n_joints); NaN where a message has no position.
+        velocity: joint velocities [rad/s], (N, n_joints); NaN where absent.
+        effort: joint efforts [N m], (N, n_joints); NaN where absent.
+    """
+
+    joint_names: tuple[str, ...]
+    log_time_ns: np.ndarray
+    stamp_ns: np.ndarray
+    stamp_s: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+@dataclass(frozen=True)
+class PoseSeries:
+    """geometry_msgs/PoseStamped messages of one topic as arrays.
+
+    Attributes:
+        log_time_ns: receive time [ns], (N,).
+        stamp_ns: header stamp [ns], (N,).
+        stamp_s: header stamp [s], (N,).
+        position: positions [m], (N, 3).
+        quaternion_wxyz: unit quaternions, scalar first (w, x, y, z), (N, 4).
+        frame_ids: the header frame ids found, in order of first appearance.
+    """
+
+    log_time_ns: np.ndarray
+    stamp_ns: np.ndarray
+    stamp_s: np.ndarray
+    position: np.ndarray
+    quaternion_wxyz: np.ndarray
+    frame_ids: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class JointTrajectorySeries:
+    """Single-point trajectory_msgs/JointTrajectory messages as arrays (joint references).
+
+    Attributes:
+        joint_names: column order of the (N, n_joints) arrays.
+        log_time_ns: receive time [ns], (N,).
+        stamp_ns: header stamp [ns], (N,).
+        stamp_s: header stamp [s], (N,).
+        time_from_start_s: the point's time_from_start [s], (N,).
+        positions: [rad], (N, n_joints); velocities [rad/s] and accelerations [rad/s^2]
+            likewise, NaN where a message leaves the field empty.
+    """
+
+    joint_names: tuple[str, ...]
+    log_time_ns: np.ndarray
+    stamp_ns: np.ndarray
+    stamp_s: np.ndarray
+    time_from_start_s: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+
+
+@dataclass(frozen=True)
+class DiagnosticStatusSeries:
+    """Every diagnostic_msgs/DiagnosticStatus of one status name, in receive order.
+
+    Attributes:
+        name: the status name (e.g. ``ur5_hardware: timing``).
+        hardware_id: hardware ids seen, in order of first appearance.
+        log_time_ns: receive time of the DiagnosticArray [ns], (M,).
+        stamp_ns: header stamp of the DiagnosticArray [ns], (M,).
+        stamp_s: the same [s], (M,).
+        level: status level (0 OK, 1 WARN, 2 ERROR, 3 STALE), (M,) uint8.
+        message: status message texts, length M.
+        values: key/value pairs of each status, length M, in message order.
+    """
+
+    name: str
+    hardware_id: tuple[str, ...]
+    log_time_ns: np.ndarray
+    stamp_ns: np.ndarray
+    stamp_s: np.ndarray
+    level: np.ndarray
+    message: tuple[str, ...]
+    values: tuple[tuple[tuple[str, str], ...], ...]
+
+    def keys(self) -> tuple[str, ...]:
+        """All keys seen in ``values``, in order of first appearance."""
+        seen: dict[str, None] = {}
+        for pairs in self.values:
+            for key, _ in pairs:
+                seen.setdefault(key, None)
+        return tuple(seen)
+
+    def numeric(self, key: str) -> np.ndarray:
+        """The values of ``key`` as floats, shape (M,); NaN where a status lacks the key.
+
+        Raises:
+            KeyError: no status has ``key``.
+            ValueError: a value of ``key`` is not a number.
+        """
+        out = np.full(len(self.values), np.nan)
+        found = False
+        for i, pairs in enumerate(self.values):
+            for k, v in pairs:
+                if k == key:
+                    found = True
+                    try:
+                        out[i] = float(v)
+                    except ValueError:
+                        raise ValueError(f"diagnostic {self.name!r} value {key}={v!r} is not a number") from None
+        if not found:
+            raise KeyError(f"diagnostic {self.name!r} has no key {key!r}; keys: {list(self.keys())}")
+        return out
+
+
+@dataclass(frozen=True)
+class RecoveryReport:
+    """What :func:`recover_bag` found and wrote.
+
+    Attributes:
+        source: the damaged ``.mcap`` file that was scanned.
+        output: the recovered bag directory written.
+        reason: what was wrong with the source.
+        file_bytes: size of the source file [bytes].
+        intact_bytes: bytes from the start of the file that were read as intact [bytes].
+        chunks: complete chunks recovered.
+        counts: recovered messages per topic.
+        complete: True when the MCAP data section was complete (only metadata missing).
+    """
+
+    source: Path
+    output: Path
+    reason: str
+    file_bytes: int
+    intact_bytes: int
+    chunks: int
+    counts: dict[str, int] = field(default_factory=dict)
+    complete: bool = False
+
+    @property
+    def messages(self) -> int:
+        """Messages recovered in total."""
+        return sum(self.counts.values())
+
+    def describe(self) -> str:
+        """One line for logs and warnings."""
+        lost = self.file_bytes - self.intact_bytes
+        return (
+            f"{self.source}: {self.reason}; recovered {self.messages} messages in {self.chunks} "
+            f"complete chunks from the first {self.intact_bytes} of {self.file_bytes} bytes "
+            f"({lost} bytes after the damage discarded)"
+        )
+
+
+def _stamp_ns(header: Any) -> int:
+    return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
+
+
+def _duration_s(duration: Any) -> float:
+    return float(duration.sec) + float(duration.nanosec) * 1e-9
+
+
+def _storage_files(bag: Path) -> list[Path]:
+    """The storage files of a bag directory (from metadata.yaml when readable)."""
+    meta = bag / "metadata.yaml"
+    if meta.is_file():
+        try:
+            info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+            return [bag / Path(p).name for p in info["relative_file_paths"]]
+        except (OSError, yaml.YAMLError, KeyError, TypeError):
+            pass
+    return sorted(bag.glob("*.mcap"))
+
+
+def _check_mcap_ends(path: Path) -> None:
+    """Raise BagReadError when ``path`` does not start and end like a complete MCAP file."""
+    try:
+        size = path.stat().st_size
+        with path.open("rb") as f:
+            head = f.read(len(MCAP_MAGIC))
+            if size >= _FOOTER_BYTES + len(MCAP_MAGIC):
+                f.seek(size - _FOOTER_BYTES)
+                tail = f.read(_FOOTER_BYTES)
+            else:
+                tail = b""
+    except OSError as err:
+        raise BagReadError(path, f"cannot open the storage file: {err.strerror or err}") from err
+    if size == 0:
+        raise BagReadError(path, "the MCAP file is empty (the recorder died before writing)")
+    if head != MCAP_MAGIC[: len(head)] or len(head) < len(MCAP_MAGIC):
+        raise BagReadError(path, "not an MCAP file (bad magic at byte 0)")
+    if not tail.endswith(MCAP_MAGIC) or tail[0] != Opcode.FOOTER:
+        raise BagReadError(
+            path,
+            f"the MCAP file ({size} bytes) ends without its footer: the recording was cut short "
+            "(SIGKILL, crash, full disk); BagReader(path, recover=True) or recover_bag() reads "
+            "the complete chunks before the cut",
+        )
+
+
+def _open_any_reader(path: Path) -> AnyReader:
+    """Open ``path`` (bag directory or .mcap file) strictly with rosbags' AnyReader."""
+    if not path.exists():
+        raise BagReadError(path, "no such file or directory")
+    if path.is_dir():
+        files = _storage_files(path)
+        if not (path / "metadata.yaml").is_file():
+            what = (
+                "and no .mcap file either: not a bag directory"
+                if not files
+                else "the recording was not closed (killed or crashed); BagReader(path, recover=True) "
+                "or recover_bag() rebuilds it from the .mcap file"
+            )
+            raise BagReadError(path, f"metadata.yaml is missing, {what}")
+        for storage in files:
+            if not storage.is_file():
+                raise BagReadError(storage, "the storage file listed in metadata.yaml is missing")
+            if storage.suffix == ".mcap":
+                _check_mcap_ends(storage)
+    elif path.suffix == ".mcap":
+        _check_mcap_ends(path)
+    else:
+        raise BagReadError(path, "not a rosbag2 directory or an .mcap file")
+    try:
+        reader = AnyReader([path], default_typestore=jazzy_typestore())
+        reader.open()
+    except FileNotFoundError as err:
+        raise BagReadError(path, str(err)) from err
+    except _DAMAGE_ERRORS as err:
+        raise BagReadError(path, f"unreadable ({type(err).__name__}: {err})") from err
+    return reader
+
+
+class BagReader:
+    """Reader of one rosbag2 MCAP bag directory (or a bare ``.mcap`` file); no ROS needed.
+
+    Use as a context manager::
+
+        with BagReader("runs/x/bag") as bag:
+            js = bag.joint_states()          # JointStateSeries, (N, 6) arrays
+
+    Args:
+        path: bag directory (or ``.mcap`` file).
+        recover: when the bag is damaged, read what the recovery path finds (see the
+            module docstring) with a :class:`BagRecoveryWarning` instead of raising.
+
+    Raises:
+        BagReadError: on open, when the bag is missing, truncated or corrupt (and
+            ``recover`` is False or nothing can be recovered); while reading, when a
+            damaged record is met.
+    """
+
+    def __init__(self, path: str | Path, *, recover: bool = False) -> None:
+        self.path = Path(path)
+        self.recover = recover
+        self.recovery: RecoveryReport | None = None
+        """Set when the bag was read through the recovery path."""
+        self._reader: AnyReader | None = None
+        self._tmpdir: Path | None = None
+
+    # ------------------------------------------------------------------ open / close
+    def open(self) -> None:
+        """Open the bag (recovering into a temporary copy if asked and needed).
+
+        Raises:
+            BagReadError: see the class docstring.
+        """
+        if self._reader is not None:
+            raise BagReadError(self.path, "open() called twice")
+        try:
+            reader = _open_any_reader(self.path)
+            if self.recover:
+                self._verify(reader)
+        except BagReadError as err:
+            if not self.recover:
+                raise
+            reader = self._open_recovered(err)
+        self._reader = reader
+
+    def _verify(self, reader: AnyReader) -> None:
+        """Read every record once (no deserialization) so damage shows up now."""
+        try:
+            for _ in reader.messages():
+                pass
+        except _DAMAGE_ERRORS as err:
+            reader.close()
+            raise BagReadError(self.path, f"damaged record ({type(err).__name__}: {err})") from err
+
+    def _open_recovered(self, cause: BagReadError) -> AnyReader:
+        self._tmpdir = Path(tempfile.mkdtemp(prefix="ur5_smfc-recovered-"))
+        try:
+            report = recover_bag(self.path, self._tmpdir / "bag")
+            reader = _open_any_reader(report.output)
+        except BaseException:
+            self._remove_tmpdir()
+            raise
+        self.recovery = report
+        warnings.warn(
+            BagRecoveryWarning(f"{cause}; read through recovery instead: {report.describe()}"), stacklevel=3
+        )
+        return reader
+
+    def _remove_tmpdir(self) -> None:
+        if self._tmpdir is not None:
+            shutil.rmtree(self._tmpdir, ignore_errors=True)
+            self._tmpdir = None
+
+    def close(self) -> None:
+        """Close the bag (and remove a temporary recovered copy). Idempotent."""
+        reader, self._reader = self._reader, None
+        try:
+            if reader is not None:
+                reader.close()
+        finally:
+            self._remove_tmpdir()
+
+    def __enter__(self) -> BagReader:
+        """Open the bag (unless already opened with :meth:`open`)."""
+        if self._reader is None:
+            self.open()
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc_val: BaseException | None,
+        exc_tb: TracebackType | None,
+    ) -> Literal[False]:
+        """Close the bag."""
+        self.close()
+        return False
+
+    def _require(self) -> AnyReader:
+        if self._reader is None:
+            raise BagReadError(self.path, "the reader is not open (use `with BagReader(...)` or open())")
+        return self._reader
+
+    # ------------------------------------------------------------------ contents
+    def topics(self) -> dict[str, TopicSummary]:
+        """Topics of the bag with their message type and count, sorted by name."""
+        reader = self._require()
+        out: dict[str, TopicSummary] = {}
+        for name, info in sorted(reader.topics.items()):
+            hashes = {c.digest for c in info.connections if c.digest}
+            out[name] = TopicSummary(
+                name=name,
+                msgtype=info.msgtype or "",
+                count=int(info.msgcount),
+                type_hash=hashes.pop() if len(hashes) == 1 else "",
+            )
+        return out
+
+    @property
+    def message_count(self) -> int:
+        """Messages in the bag."""
+        return int(self._require().message_count)
+
+    def _connections(self, topics: Iterable[str] | None) -> list[Any]:
+        reader = self._require()
+        if topics is None:
+            return list(reader.connections)
+        if isinstance(topics, str):
+            topics = [topics]
+        wanted = list(topics)
+        have = {c.topic for c in reader.connections}
+        if missing := [t for t in wanted if t not in have]:
+            raise BagReadError(self.path, f"topics {missing} are not in the bag; it has {sorted(have)}")
+        return [c for c in reader.connections if c.topic in wanted]
+
+    def raw_messages(self, topics: Iterable[str] | None = None) -> Iterator[RawBagMessage]:
+        """Serialized messages of ``topics`` (all if None) in receive-time order.
+
+        Raises:
+            BagReadError: a requested topic is not in the bag, or a record is damaged.
+        """
+        reader = self._require()
+        connections = self._connections(topics)
+        if not connections:
+            return
+        try:
+            for conn, timestamp, data in reader.messages(connections=connections):
+                yield RawBagMessage(conn.topic, conn.msgtype, int(timestamp), bytes(data))
+        except _DAMAGE_ERRORS as err:
+            raise BagReadError(self._blame(), f"damaged record while reading ({type(err).__name__}: {err})") from err
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+        """Deserialized messages of ``topics`` (all if None) in receive-time order.
+
+        Messages are rosbags dataclasses built from the definitions stored in the bag
+        (numeric arrays as numpy arrays).
+
+        Raises:
+            BagReadError: a requested topic is not in the bag, or a record is damaged.
+        """
+        reader = self._require()
+        for raw in self.raw_messages(topics):
+            try:
+                message = reader.deserialize(raw.data, raw.msgtype)
+            except _DAMAGE_ERRORS as err:
+                raise BagReadError(
+                    self._blame(),
+                    f"message on {raw.topic} at {raw.log_time_ns} ns does not deserialize as {raw.msgtype}: {err}",
+                ) from err
+            yield BagMessage(raw.topic, raw.msgtype, raw.log_time_ns, message)
+
+    def _blame(self) -> Path:
+        if self.recovery is not None:
+            return self.recovery.source
+        if self.path.is_dir():
+            files = _storage_files(self.path)
+            if len(files) == 1:
+                return files[0]
+        return self.path
+
+    def _typed(self, topic: str, msgtype: str) -> Iterator[BagMessage]:
+        info = self.topics().get(topic)
+        if info is None:
+            raise BagReadError(self.path, f"topic {topic!r} is not in the bag; it has {sorted(self.topics())}")
+        if info.msgtype != msgtype:
+            raise BagReadError(self.path, f"topic {topic!r} has type {info.msgtype}, expected {msgtype}")
+        return self.messages([topic])
+
+    # ------------------------------------------------------------------ extraction
+    def _columns(self, topic: str, index: int, names: Sequence[str], joint_names: tuple[str, ...]) -> np.ndarray:
+        position = {n: i for i, n in enumerate(names)}
+        if missing := [j for j in joint_names if j not in position]:
+            raise BagReadError(
+                self.path, f"message {index} on {topic} lacks joints {missing} (it has {list(names)})"
+            )
+        return np.array([position[j] for j in joint_names], dtype=np.intp)
+
+    def _field(
+        self, values: Any, columns: np.ndarray, n_names: int, topic: str, index: int, what: str
+    ) -> np.ndarray:
+        array = np.asarray(values, dtype=float)
+        if array.size == 0:
+            return np.full(len(columns), np.nan)
+        if array.shape != (n_names,):
+            raise BagReadError(
+                self.path, f"message {index} on {topic}: {what} has {array.size} values for {n_names} joint names"
+            )
+        return array[columns]
+
+    def joint_states(
+        self, topic: str = "/joint_states", joint_names: Sequence[str] = DEFAULT_JOINT_NAMES
+    ) -> JointStateSeries:
+        """sensor_msgs/JointState messages of ``topic`` as arrays in ``joint_names`` order.
+
+        Joints a message carries beyond ``joint_names`` are ignored; an empty position,
+        velocity or effort field gives a NaN row (the message says "not available").
+
+        Raises:
+            BagReadError: topic missing or of another type, a message lacks a joint, or a
+                field's length differs from the number of names.
+        """
+        names = tuple(joint_names)
+        rows: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray]] = []
+        for i, item in enumerate(self._typed(topic, "sensor_msgs/msg/JointState")):
+            msg = item.message
+            cols = self._columns(topic, i, msg.name, names)
+            n = len(msg.name)
+            rows.append(
+                (
+                    item.log_time_ns,
+                    _stamp_ns(msg.header),
+                    self._field(msg.position, cols, n, topic, i, "position"),
+                    self._field(msg.velocity, cols, n, topic, i, "velocity"),
+                    self._field(msg.effort, cols, n, topic, i, "effort"),
+                )
+            )
+        log, stamp = _times(rows)
+        return JointStateSeries(
+            joint_names=names,
+            log_time_ns=log,
+            stamp_ns=stamp,
+            stamp_s=stamp * 1e-9,
+            position=_stack(rows, 2, len(names)),
+            velocity=_stack(rows, 3, len(names)),
+            effort=_stack(rows, 4, len(names)),
+        )
+
+    def poses(self, topic: str = "/tcp_pose") -> PoseSeries:
+        """geometry_msgs/PoseStamped messages of ``topic`` as arrays (quaternions w first).
+
+        Raises:
+            BagReadError: topic missing or of another type.
+        """
+        log: list[int] = []
+        stamp: list[int] = []
+        pos: list[tuple[float, float, float]] = []
+        quat: list[tuple[float, float, float, float]] = []
+        frames: dict[str, None] = {}
+        for item in self._typed(topic, "geometry_msgs/msg/PoseStamped"):
+            msg = item.message
+            p, q = msg.pose.position, msg.pose.orientation
+            log.append(item.log_time_ns)
+            stamp.append(_stamp_ns(msg.header))
+            pos.append((p.x, p.y, p.z))
+            quat.append((q.w, q.x, q.y, q.z))
+            frames.setdefault(msg.header.frame_id, None)
+        stamp_ns = np.array(stamp, dtype=np.int64)
+        return PoseSeries(
+            log_time_ns=np.array(log, dtype=np.int64),
+            stamp_ns=stamp_ns,
+            stamp_s=stamp_ns * 1e-9,
+            position=np.array(pos, dtype=float).reshape(-1, 3),
+            quaternion_wxyz=np.array(quat, dtype=float).reshape(-1, 4),
+            frame_ids=tuple(frames),
+        )
+
+    def joint_trajectory_points(
+        self, topic: str = "/joint_reference", joint_names: Sequence[str] = DEFAULT_JOINT_NAMES
+    ) -> JointTrajectorySeries:
+        """Single-point trajectory_msgs/JointTrajectory messages of ``topic`` as arrays.
+
+        Raises:
+            BagReadError: topic missing or of another type, a message with other than
+                exactly one point, a missing joint, or a field of the wrong length.
+        """
+        names = tuple(joint_names)
+        rows: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray, float]] = []
+        for i, item in enumerate(self._typed(topic, "trajectory_msgs/msg/JointTrajectory")):
+            msg = item.message
+            if len(msg.points) != 1:
+                raise BagReadError(
+                    self.path, f"message {i} on {topic} has {len(msg.points)} points, expected exactly one"
+                )
+            point = msg.points[0]
+            cols = self._columns(topic, i, msg.joint_names, names)
+            n = len(msg.joint_names)
+            rows.append(
+                (
+                    item.log_time_ns,
+                    _stamp_ns(msg.header),
+                    self._field(point.positions, cols, n, topic, i, "positions"),
+                    self._field(point.velocities, cols, n, topic, i, "velocities"),
+                    self._field(point.accelerations, cols, n, topic, i, "accelerations"),
+                    _duration_s(point.time_from_start),
+                )
+            )
+        log, stamp = _times(rows)
+        return JointTrajectorySeries(
+            joint_names=names,
+            log_time_ns=log,
+            stamp_ns=stamp,
+            stamp_s=stamp * 1e-9,
+            time_from_start_s=np.array([r[5] for r in rows], dtype=float),
+            positions=_stack(rows, 2, len(names)),
+            velocities=_stack(rows, 3, len(names)),
+            accelerations=_stack(rows, 4, len(names)),
+        )
+
+    def diagnostics(self, topic: str = "/diagnostics") -> dict[str, DiagnosticStatusSeries]:
+        """diagnostic_msgs/DiagnosticArray messages of ``topic``, grouped by status name.
+
+        Raises:
+            BagReadError: topic missing or of another type.
+        """
+        groups: dict[str, dict[str, list[Any]]] = {}
+        for item in self._typed(topic, "diagnostic_msgs/msg/DiagnosticArray"):
+            msg = item.message
+            stamp = _stamp_ns(msg.header)
+            for status in msg.status:
+                g = groups.setdefault(
+                    status.name, {"hw": [], "log": [], "stamp": [], "level": [], "message": [], "values": []}
+                )
+                if status.hardware_id not in g["hw"]:
+                    g["hw"].append(status.hardware_id)
+                g["log"].append(item.log_time_ns)
+                g["stamp"].append(stamp)
+                g["level"].append(int(status.level))
+                g["message"].append(status.message)
+                g["values"].append(tuple((kv.key, kv.value) for kv in status.values))
+        out: dict[str, DiagnosticStatusSeries] = {}
+        for name, g in groups.items():
+            stamp_ns = np.array(g["stamp"], dtype=np.int64)
+            out[name] = DiagnosticStatusSeries(
+                name=name,
+                hardware_id=tuple(g["hw"]),
+                log_time_ns=np.array(g["log"], dtype=np.int64),
+                stamp_ns=stamp_ns,
+                stamp_s=stamp_ns * 1e-9,
+                level=np.array(g["level"], dtype=np.uint8),
+                message=tuple(g["message"]),
+                values=tuple(g["values"]),
+            )
+        return out
+
+
+def _times(rows: Sequence[tuple[Any, ...]]) -> tuple[np.ndarray, np.ndarray]:
+    return (
+        np.array([r[0] for r in rows], dtype=np.int64),
+        np.array([r[1] for r in rows], dtype=np.int64),
+    )
+
+
+def _stack(rows: Sequence[tuple[Any, ...]], index: int, width: int) -> np.ndarray:
+    if not rows:
+        return np.empty((0, width))
+    return np.vstack([r[index] for r in rows])
+
+
+# ---------------------------------------------------------------------- recovery
+class _Damage(Exception):
+    """Internal: the scan met a truncated or damaged record."""
+
+
+def _iter_framed(data: bytes, what: str) -> Iterator[tuple[int, int, bytes]]:
+    """(opcode, offset, body) of the records packed in ``data``, framing checked."""
+    offset = 0
+    size = len(data)
+    while offset < size:
+        if size - offset < _RECORD_HEADER.size:
+            raise _Damage(f"{what}: truncated record header at byte {offset}")
+        opcode, length = _RECORD_HEADER.unpack_from(data, offset)
+        end = offset + _RECORD_HEADER.size + length
+        if end > size:
+            raise _Damage(f"{what}: record 0x{opcode:02x} at byte {offset} overruns its container")
+        yield opcode, offset, data[offset + _RECORD_HEADER.size : end]
+        offset = end
+
+
+def _decode_chunk(body: bytes, offset: int) -> bytes:
+    """The uncompressed records of a chunk record body, size and CRC checked."""
+    stream = ReadDataStream(BytesIO(body))
+    chunk = Chunk.read(stream)
+    if stream.count != len(body):
+        raise _Damage(f"chunk at byte {offset}: inner lengths disagree with the record length")
+    if chunk.compression == "":
+        raw = chunk.data
+    elif chunk.compression == "lz4":
+        import lz4.frame
+
+        raw = lz4.frame.decompress(chunk.data)
+    elif chunk.compression == "zstd":
+        import zstandard
+
+        raw = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+    else:
+        raise _Damage(f"chunk at byte {offset}: unknown compression {chunk.compression!r}")
+    if len(raw) != chunk.uncompressed_size:
+        raise _Damage(f"chunk at byte {offset}: {len(raw)} bytes where {chunk.uncompressed_size} were declared")
+    if chunk.uncompressed_crc and zlib.crc32(raw) != chunk.uncompressed_crc:
+        raise _Damage(f"chunk at byte {offset}: CRC mismatch")
+    return raw
+
+
+class _McapScan:
+    """Scan of an MCAP file's intact prefix, collecting schemas, channels and messages."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.chunks = 0
+        self.intact_bytes = 0
+        self.file_bytes = 0
+        self.complete = False
+        self.reason = ""
+
+    def _records(self, opcode: int, body: bytes, where: str) -> list[Channel | Message]:
+        """Parse one schema, channel or message record; channels and messages are returned."""
+        stream = ReadDataStream(BytesIO(body))
+        if opcode == Opcode.SCHEMA:
+            schema = Schema.read(stream)
+            self.schemas[schema.id] = schema
+        elif opcode == Opcode.CHANNEL:
+            channel = Channel.read(stream)
+            if channel.schema_id not in self.schemas:
+                raise _Damage(f"{where}: channel {channel.topic} refers to undeclared schema {channel.schema_id}")
+            self.channels[channel.id] = channel
+            return [channel]
+        elif opcode == Opcode.MESSAGE:
+            if len(body) < 22:
+                raise _Damage(f"{where}: message record of {len(body)} bytes")
+            message = Message.read(stream, len(body))
+            if message.channel_id not in self.channels:
+                raise _Damage(f"{where}: message on undeclared channel {message.channel_id}")
+            return [message]
+        return []
+
+    def records(self, f: BinaryIO) -> Iterator[Channel | Message]:
+        """Yield the channels and messages of every intact record, in file order.
+
+        Sets the outcome attributes (``reason``, ``intact_bytes``, ...) when exhausted.
+        """
+        self.file_bytes = f.seek(0, 2)
+        f.seek(0)
+        magic = f.read(len(MCAP_MAGIC))
+        if self.file_bytes == 0:
+            raise BagReadError(self.path, "the MCAP file is empty: nothing to recover")
+        if magic != MCAP_MAGIC:
+            raise BagReadError(self.path, "not an MCAP file (bad magic at byte 0): nothing to recover")
+        offset = len(MCAP_MAGIC)
+        self.intact_bytes = offset
+        while True:
+            if offset == self.file_bytes:
+                self.reason = "the file ends without MCAP footer"
+                return
+            header = f.read(_RECORD_HEADER.size)
+            if len(header) < _RECORD_HEADER.size:
+                self.reason = f"truncated record header at byte {offset}"
+                return
+            opcode, length = _RECORD_HEADER.unpack(header)
+            end = offset + _RECORD_HEADER.size + length
+            if end > self.file_bytes:
+                self.reason = (
+                    f"record 0x{opcode:02x} at byte {offset} is truncated "
+                    f"({self.file_bytes - offset - _RECORD_HEADER.size} of {length} bytes present)"
+                )
+                return
+            body = f.read(length)
+            try:
+                if opcode == Opcode.HEADER:
+                    profile = Header.read(ReadDataStream(BytesIO(body))).profile
+                    if profile != "ros2":
+                        raise BagReadError(self.path, f"MCAP profile {profile!r} is not 'ros2'")
+                    batch: list[Channel | Message] = []
+                elif opcode == Opcode.CHUNK:
+                    batch = []
+                    raw = _decode_chunk(body, offset)
+                    for inner_op, inner_off, inner in _iter_framed(raw, f"chunk at byte {offset}"):
+                        batch += self._records(inner_op, inner, f"chunk at byte {offset}+{inner_off}")
+                    self.chunks += 1
+                elif opcode in (Opcode.DATA_END, Opcode.FOOTER):
+                    self.complete = True
+                    self.intact_bytes = self.file_bytes
+                    self.reason = "the MCAP data section is complete"
+                    return
+                else:
+                    batch = self._records(opcode, body, f"record at byte {offset}")
+            except (_Damage, McapError, struct.error, UnicodeDecodeError, ValueError, zlib.error) as err:
+                self.reason = f"damaged record 0x{opcode:02x} at byte {offset}: {err}"
+                return
+            yield from batch  # a chunk's messages only once the whole chunk has checked out
+            offset = end
+            self.intact_bytes = offset
+
+
+def _typestore_for(schema: Schema, path: Path) -> Typestore:
+    """A typestore holding the type of ``schema`` from its own definition text."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.EMPTY)
+    text = schema.data.decode()
+    try:
+        if schema.encoding == "ros2msg":
+            store.register(get_types_from_msg(text, schema.name))
+        elif schema.encoding == "ros2idl":
+            sep = "=" * 80 + "\n"
+            parts = [p.split("\n", 1)[1] for p in text.split(sep)[1:]] if text.startswith(sep) else [text]
+            for idl in parts:
+                store.register(get_types_from_idl(idl))
+        else:
+            return jazzy_typestore()
+    except (TypesysError, IndexError) as err:
+        raise BagReadError(path, f"schema {schema.name!r} does not parse: {err}") from err
+    return store
+
+
+def _damaged_file(source: Path) -> Path:
+    if source.is_dir():
+        files = [f for f in _storage_files(source) if f.suffix == ".mcap" and f.is_file()]
+        files = files or sorted(f for f in source.glob("*.mcap") if f.is_file())
+        if len(files) != 1:
+            raise BagReadError(
+                source, f"recovery needs exactly one .mcap file in the bag directory, found {[f.name for f in files]}"
+            )
+        return files[0]
+    if source.suffix == ".mcap" and source.is_file():
+        return source
+    raise BagReadError(source, "not a bag directory or an .mcap file: nothing to recover")
+
+
+def recover_bag(source: str | Path, output: str | Path) -> RecoveryReport:
+    """Rewrite the intact part of a damaged bag into a new, complete bag directory.
+
+    See the module docstring for what counts as intact. ``source`` is never modified.
+
+    Args:
+        source: the damaged bag directory (or its ``.mcap`` file).
+        output: the bag directory to create (must not exist).
+
+    Returns:
+        What was found and written.
+
+    Raises:
+        BagReadError: no MCAP file, not an MCAP file, or a schema that does not parse.
+        BagWriteError: ``output`` exists.
+    """
+    source = Path(source)
+    output = Path(output)
+    mcap_file = _damaged_file(source)
+    scan = _McapScan(mcap_file)
+    handles: dict[int, Any] = {}
+    by_key: dict[tuple[str, str], Any] = {}
+    stores: dict[int, Typestore] = {}
+    with mcap_file.open("rb") as f:
+        writer = BagWriter(output, custom_data={"recovered_from": str(mcap_file.resolve())})
+        writer.open()
+        try:
+            for record in scan.records(f):
+                if isinstance(record, Channel):
+                    if record.id in handles:
+                        continue
+                    schema = scan.schemas[record.schema_id]
+                    key = (record.topic, schema.name)
+                    if key not in by_key:
+                        if schema.id not in stores:
+                            stores[schema.id] = _typestore_for(schema, mcap_file)
+                        by_key[key] = writer.add_connection(record.topic, schema.name, typestore=stores[schema.id])
+                    handles[record.id] = by_key[key]
+                else:
+                    writer.write(handles[record.channel_id], record.log_time, record.data)
+        except BagWriteError as err:
+            raise BagReadError(mcap_file, f"recovered content cannot be rewritten: {err.reason}") from err
+        finally:
+            writer.close()
+    return RecoveryReport(
+        source=mcap_file,
+        output=output,
+        reason=scan.reason,
+        file_bytes=scan.file_bytes,
+        intact_bytes=scan.intact_bytes,
+        chunks=scan.chunks,
+        counts=writer.counts,
+        complete=scan.complete,
+    )
