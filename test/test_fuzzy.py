@@ -132,6 +132,13 @@ def test_bad_inputs_raise(e: np.ndarray, edot: np.ndarray) -> None:
         firing_strengths(e, edot, default_partition())
 
 
+def test_unvalidated_path_gives_the_same_strengths() -> None:
+    rng = np.random.default_rng(SEED)
+    e, d = rng.normal(scale=1e-3, size=6), rng.normal(scale=5e-2, size=6)
+    p = default_partition()
+    np.testing.assert_array_equal(firing_strengths(e, d, p, validate=False), firing_strengths(e, d, p))
+
+
 @pytest.mark.parametrize(
     ("kwargs", "key"),
     [

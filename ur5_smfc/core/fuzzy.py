@@ -215,13 +215,15 @@ def default_partition(lambda_: float = 50.0) -> FuzzyPartition:
     return FuzzyPartition(ce, we, cd, wd)
 
 
-def firing_strengths(e: ArrayLike, edot: ArrayLike, partition: FuzzyPartition) -> np.ndarray:
+def firing_strengths(e: ArrayLike, edot: ArrayLike, partition: FuzzyPartition, *, validate: bool = True) -> np.ndarray:
     """Normalized firing strengths (eq. 15 / eq. 18) of every rule for every joint.
 
     Args:
         e: (n,) tracking errors ``q_d - q`` [rad] (n = 6 for the UR5).
         edot: (n,) error rates [rad/s].
         partition: the membership functions.
+        validate: check shapes and finiteness (callers that already did, such as the
+            controller at 1 kHz, pass False; non-finite input then gives NaN rows).
 
     Returns:
         (n, M) strengths, each row non-negative and summing to 1 (to round-off).
@@ -231,13 +233,14 @@ def firing_strengths(e: ArrayLike, edot: ArrayLike, partition: FuzzyPartition) -
     """
     ea = np.asarray(e, dtype=float)
     da = np.asarray(edot, dtype=float)
-    if ea.ndim != 1 or da.shape != ea.shape:
-        raise ValueError(f"e and edot must be 1-D arrays of equal length, got shapes {ea.shape} and {da.shape}")
-    if not (np.all(np.isfinite(ea)) and np.all(np.isfinite(da))):
-        raise ValueError(f"e and edot must be finite, got e={ea!r}, edot={da!r}")
+    if validate:
+        if ea.ndim != 1 or da.shape != ea.shape:
+            raise ValueError(f"e and edot must be 1-D arrays of equal length, got shapes {ea.shape} and {da.shape}")
+        if not (np.isfinite(ea).all() and np.isfinite(da).all()):
+            raise ValueError(f"e and edot must be finite, got e={ea!r}, edot={da!r}")
     ce, inv_we, lo_e, hi_e, cd, inv_wd, lo_d, hi_d = partition._arrays
-    ze = (np.clip(ea, lo_e, hi_e)[:, None] - ce) * inv_we
-    zd = (np.clip(da, lo_d, hi_d)[:, None] - cd) * inv_wd
+    ze = (np.minimum(np.maximum(ea, lo_e), hi_e)[:, None] - ce) * inv_we
+    zd = (np.minimum(np.maximum(da, lo_d), hi_d)[:, None] - cd) * inv_wd
     # On a full grid the denominator of eq. (15) factorizes,
     # sum_ab mu_a(e) mu_b(edot) = (sum_a mu_a(e)) (sum_b mu_b(edot)), so each input is
     # normalized on its own (a softmax of its log memberships) and the strengths are the
