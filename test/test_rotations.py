@@ -112,7 +112,9 @@ def test_rotvec_closed_form_and_round_trip() -> None:
     rng = np.random.default_rng(RNG_SEED)
     axes = rng.normal(size=(400, 3))
     axes /= np.linalg.norm(axes, axis=1, keepdims=True)
-    angles = np.concatenate([rng.uniform(0, np.pi - 1e-6, 300), np.logspace(-12, -3, 50), np.pi - np.logspace(-12, -4, 50)])
+    angles = np.concatenate(
+        [rng.uniform(0, np.pi - 1e-6, 300), np.logspace(-12, -3, 50), np.pi - np.logspace(-12, -4, 50)]
+    )
     phi = axes * angles[:, None]
     back = rot.matrix_to_rotvec(rot.rotvec_to_matrix(phi))
     # Absolute accuracy of the log map is limited by the matrix entries' round-off (~1e-16).

@@ -199,7 +199,7 @@ def test_config_builds_each_kind() -> None:
     assert trajectory_from_config({"kind": "paper_1", "duration_s": 3}) == paper_trajectory_1(3.0)
     lin = trajectory_from_config({"kind": "linear", "start_m": [0.37, 0.37, 0], "velocity_m_s": [0.05, -0.05, 0],
                                   "rpy_rad": [0, 0, 0], "duration_s": 5})
-    assert lin == paper_trajectory_1()
+    assert isinstance(lin, LinearTrajectory) and lin == paper_trajectory_1()
     circ = trajectory_from_config({"kind": "circle", "centre_m": [0.4, 0.1, 0.3], "normal": [0, 1, 1],
                                    "radius_m": 0.05, "angular_rate_rad_s": 0.5, "phase_rad": 0.0,
                                    "rpy_rad": [0, 3.1, 0], "duration_s": 10, "orientation_mode": "follow"})

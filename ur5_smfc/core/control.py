@@ -454,7 +454,8 @@ class SmfcLaw:
         want_theta = (N_JOINTS, p.partition_linear.n_rules)
         if np.shape(state.psi) != want_psi or np.shape(state.theta) != want_theta:
             raise ValueError(
-                f"state shapes psi {np.shape(state.psi)}, theta {np.shape(state.theta)}; expected {want_psi}, {want_theta}"
+                f"state shapes psi {np.shape(state.psi)}, theta {np.shape(state.theta)}; "
+                f"expected {want_psi}, {want_theta}"
             )
 
     def terms(
@@ -580,7 +581,11 @@ class SmcLaw:
     @cached_property
     def _gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p = self.params
-        return np.asarray(p.switching_gain_nm), 1.0 / np.asarray(p.boundary_layer_rad_s), np.asarray(p.linear_gain_nm_s_rad)
+        return (
+            np.asarray(p.switching_gain_nm),
+            1.0 / np.asarray(p.boundary_layer_rad_s),
+            np.asarray(p.linear_gain_nm_s_rad),
+        )
 
     def initial_state(self) -> EmptyState:
         """No state."""
@@ -729,7 +734,9 @@ def control_law_from_config(
             kwargs["partition_switching"] = partition_from_config(
                 config.get("fuzzy_switching"), f"{prefix}.fuzzy_switching", lam
             )
-            kwargs["partition_linear"] = partition_from_config(config.get("fuzzy_linear"), f"{prefix}.fuzzy_linear", lam)
+            kwargs["partition_linear"] = partition_from_config(
+                config.get("fuzzy_linear"), f"{prefix}.fuzzy_linear", lam
+            )
         params = params_cls(**kwargs)
     except ConfigurationError as err:
         if err.key.startswith(prefix + "."):

@@ -36,10 +36,10 @@ Default partition (:func:`default_partition`), for both fuzzy systems of every j
   local (0.6 would give the zero set only a third), a smaller one sharpens the transitions.
 
 Numerics: the strengths are computed in log space (per input, a softmax of the log
-memberships; on a full grid the normalization of eq. 15 factorizes), so they are finite, non-negative and sum to one for every finite input. When
-every Gaussian underflows (inputs far outside the grid), the rule with the largest log
-membership, i.e. the nearest centre in the width-scaled distance, gets the whole weight,
-which is the limit of eq. (15) there; inputs are first clipped to 1000 grid spans beyond
+memberships; on a full grid the normalization of eq. 15 factorizes), so they are finite,
+non-negative and sum to one for every finite input. When every Gaussian underflows (inputs
+far outside the grid), the rule with the largest log membership, i.e. the nearest centre
+in the width-scaled distance, gets the whole weight, which is the limit of eq. (15) there; inputs are first clipped to 1000 grid spans beyond
 the outermost centres, which changes nothing but keeps the squares finite.
 """
 
@@ -137,7 +137,9 @@ class FuzzyPartition:
             )
         if len(self.edot_widths_rad_s) != len(self.edot_centres_rad_s):
             raise ConfigurationError(
-                "edot_widths_rad_s", self.edot_widths_rad_s, f"{len(self.edot_centres_rad_s)} widths, one per edot centre"
+                "edot_widths_rad_s",
+                self.edot_widths_rad_s,
+                f"{len(self.edot_centres_rad_s)} widths, one per edot centre",
             )
 
     @property
@@ -285,7 +287,9 @@ _LOG_KEYS = {
 _EXPLICIT_KEYS = {"kind", "e_centres_rad", "e_widths_rad", "edot_centres_rad_s", "edot_widths_rad_s"}
 
 
-def partition_from_config(config: Mapping[str, Any] | None, prefix: str = "fuzzy", lambda_: float = 50.0) -> FuzzyPartition:
+def partition_from_config(
+    config: Mapping[str, Any] | None, prefix: str = "fuzzy", lambda_: float = 50.0
+) -> FuzzyPartition:
     """Build a :class:`FuzzyPartition` from a configuration mapping.
 
     Formats::
@@ -312,7 +316,9 @@ def partition_from_config(config: Mapping[str, Any] | None, prefix: str = "fuzzy
     for key in config:
         if key not in accepted:
             raise ConfigurationError(
-                f"{prefix}.{key}", config[key], f"no such key for kind {kind!r}; accepted: {', '.join(sorted(accepted))}"
+                f"{prefix}.{key}",
+                config[key],
+                f"no such key for kind {kind!r}; accepted: {', '.join(sorted(accepted))}",
             )
     try:
         if kind == "explicit":
@@ -320,7 +326,10 @@ def partition_from_config(config: Mapping[str, Any] | None, prefix: str = "fuzzy
                 if key not in config:
                     raise ConfigurationError(key, None, "a value (required for kind 'explicit')")
             return FuzzyPartition(
-                config["e_centres_rad"], config["e_widths_rad"], config["edot_centres_rad_s"], config["edot_widths_rad_s"]
+                config["e_centres_rad"],
+                config["e_widths_rad"],
+                config["edot_centres_rad_s"],
+                config["edot_widths_rad_s"],
             )
         n = config.get("sets_per_side", 4)
         wr = config.get("width_ratio", DEFAULT_WIDTH_RATIO)

@@ -188,10 +188,12 @@ def matrix_to_quaternion(R: ArrayLike) -> np.ndarray:
     cand = np.stack([tr, r00, r11, r22], axis=-1)
     k = np.argmax(cand, axis=-1)
     # Unnormalized quaternions for each pivot (each equals 4*q_pivot*q).
-    qw = np.stack([1.0 + tr, a[..., 2, 1] - a[..., 1, 2], a[..., 0, 2] - a[..., 2, 0], a[..., 1, 0] - a[..., 0, 1]], -1)
-    qx = np.stack([a[..., 2, 1] - a[..., 1, 2], 1.0 + 2 * r00 - tr, a[..., 0, 1] + a[..., 1, 0], a[..., 0, 2] + a[..., 2, 0]], -1)
-    qy = np.stack([a[..., 0, 2] - a[..., 2, 0], a[..., 0, 1] + a[..., 1, 0], 1.0 + 2 * r11 - tr, a[..., 1, 2] + a[..., 2, 1]], -1)
-    qz = np.stack([a[..., 1, 0] - a[..., 0, 1], a[..., 0, 2] + a[..., 2, 0], a[..., 1, 2] + a[..., 2, 1], 1.0 + 2 * r22 - tr], -1)
+    d21, d02, d10 = a[..., 2, 1] - a[..., 1, 2], a[..., 0, 2] - a[..., 2, 0], a[..., 1, 0] - a[..., 0, 1]
+    s01, s02, s12 = a[..., 0, 1] + a[..., 1, 0], a[..., 0, 2] + a[..., 2, 0], a[..., 1, 2] + a[..., 2, 1]
+    qw = np.stack([1.0 + tr, d21, d02, d10], -1)
+    qx = np.stack([d21, 1.0 + 2 * r00 - tr, s01, s02], -1)
+    qy = np.stack([d02, s01, 1.0 + 2 * r11 - tr, s12], -1)
+    qz = np.stack([d10, s02, s12, 1.0 + 2 * r22 - tr], -1)
     allq = np.stack([qw, qx, qy, qz], axis=-2)  # (..., 4 pivots, 4)
     q = np.take_along_axis(allq, k[..., None, None], axis=-2)[..., 0, :]
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)

@@ -257,7 +257,9 @@ def _check_number(key: str, value: Any, low: float, high: float, *, low_open: bo
     return x
 
 
-def _check_vector(key: str, value: Any, bound: float | None, *, min_norm: float | None = None) -> tuple[float, float, float]:
+def _check_vector(
+    key: str, value: Any, bound: float | None, *, min_norm: float | None = None
+) -> tuple[float, float, float]:
     allowed = "a list of 3 finite numbers"
     if bound is not None:
         allowed += f", each in [{-bound:g}, {bound:g}]"
@@ -268,7 +270,8 @@ def _check_vector(key: str, value: Any, bound: float | None, *, min_norm: float 
     if isinstance(value, np.ndarray) and value.ndim != 1:
         raise ConfigurationError(key, value, allowed)
     items = list(value)
-    if len(items) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) for v in items):
+    numeric = (int, float, np.integer, np.floating)
+    if len(items) != 3 or any(isinstance(v, bool) or not isinstance(v, numeric) for v in items):
         raise ConfigurationError(key, value, allowed)
     vec = tuple(float(v) for v in items)
     if not all(math.isfinite(v) for v in vec) or (bound is not None and any(abs(v) > bound for v in vec)):
@@ -698,7 +701,9 @@ def trajectory_from_config(config: Mapping[str, Any], prefix: str = "trajectory"
     for key in config:
         if key != "kind" and key not in accepted:
             raise ConfigurationError(
-                f"{prefix}.{key}", config[key], f"no such key for kind {kind!r}; accepted: {', '.join(sorted(accepted))}"
+                f"{prefix}.{key}",
+                config[key],
+                f"no such key for kind {kind!r}; accepted: {', '.join(sorted(accepted))}",
             )
     for key in sorted(required):
         if key not in config:
