@@ -72,9 +72,26 @@ def test_mass_matrix_symmetric_positive_definite(kufieta_model: Ur5Model, rng: n
         assert np.linalg.eigvalsh(mass)[0] > 0
 
 
-def test_mass_matrix_matches_kinetic_energy(kufieta_model: Ur5Model, rng: np.random.Generator) -> None:
+def test_mass_matrix_matches_kinetic_energy(rng: np.random.Generator) -> None:
+    # Without rotor inertia, Pinocchio's kinetic energy of the bodies equals qd^T M qd / 2.
+    rigid = Ur5Model(robot_parameters("kufieta_model_c", armature_kgm2=0.0))
     q, qd = _random_q(rng), rng.normal(size=6)
-    assert kufieta_model.kinetic_energy(q, qd) == pytest.approx(0.5 * qd @ kufieta_model.mass_matrix(q) @ qd, rel=1e-12)
+    bodies = pin.computeKineticEnergy(rigid.model, rigid.data, q, qd)
+    assert bodies == pytest.approx(0.5 * qd @ rigid.mass_matrix(q) @ qd, rel=1e-12)
+    assert rigid.kinetic_energy(q, qd) == pytest.approx(bodies, rel=1e-12)
+
+
+def test_armature_adds_to_the_diagonal(rng: np.random.Generator) -> None:
+    rigid = Ur5Model(robot_parameters("paper", armature_kgm2=0.0))
+    geared = Ur5Model(robot_parameters("paper", armature_kgm2=[0.1, 0.2, 0.3, 0.4, 0.5, 0.6]))
+    q, qd, qdd = _random_q(rng), rng.normal(size=6), rng.normal(size=6)
+    np.testing.assert_allclose(geared.mass_matrix(q) - rigid.mass_matrix(q), np.diag([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]), atol=1e-14)
+    np.testing.assert_allclose(
+        geared.inverse_dynamics(q, qd, qdd) - rigid.inverse_dynamics(q, qd, qdd), np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6]) * qdd, atol=1e-12
+    )
+    np.testing.assert_allclose(geared.gravity(q), rigid.gravity(q))
+    with pytest.raises(ConfigurationError, match="armature"):
+        robot_parameters("paper", armature_kgm2=-0.1)
 
 
 def test_mdot_minus_2c_is_skew_symmetric(kufieta_model: Ur5Model, rng: np.random.Generator) -> None:

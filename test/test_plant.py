@@ -8,12 +8,16 @@ import pytest
 from ur5_smfc.core.errors import ConfigurationError, InvalidCommandError
 from ur5_smfc.core.model import Ur5Model
 from ur5_smfc.core.plant import PlantConfig, PlantState, Ur5Plant, dynamics, friction_torque, saturate
-from ur5_smfc.core.robot import FrictionParameters
+from ur5_smfc.core.robot import FrictionParameters, robot_parameters
 
 
-def test_unforced_frictionless_arm_keeps_its_energy(kufieta_model: Ur5Model) -> None:
-    """Released from rest, 10 s at 1 kHz: total energy within 1e-6 relative (default scheme)."""
-    plant = Ur5Plant(kufieta_model, PlantConfig(), kufieta_model.params.friction.with_model("none"))
+@pytest.mark.parametrize(("armature", "substeps"), [(0.1, 1), (0.0, 2)])
+def test_unforced_frictionless_arm_keeps_its_energy(armature: float, substeps: int) -> None:
+    """Released from rest, 10 s at 1 kHz: total energy within 1e-6 relative (the default
+    scheme; the rigid-body model without rotor inertia with two sub-steps)."""
+    model = Ur5Model(robot_parameters("kufieta_model_c", armature_kgm2=armature))
+    plant = Ur5Plant(model, PlantConfig(substeps=substeps), model.params.friction.with_model("none"))
+    kufieta_model = model
     state = PlantState.at_rest(np.array([0.3, -0.8, 1.2, -1.0, 0.7, 0.2]))
     e0 = plant.total_energy(state)
     potentials, drift = [], 0.0

@@ -111,7 +111,7 @@ from numpy.typing import ArrayLike
 
 from ur5_smfc.core.errors import ConfigurationError
 from ur5_smfc.core.fuzzy import FuzzyPartition, default_partition, firing_strengths, partition_from_config
-from ur5_smfc.core.robot import N_JOINTS
+from ur5_smfc.core.robot import DEFAULT_ARMATURE_KGM2, N_JOINTS
 
 __all__ = [
     "NominalDynamics",
@@ -122,6 +122,7 @@ __all__ = [
     "tracking_errors",
     "sliding_variable",
     "UR5_MIN_DIAGONAL_INERTIA_KGM2",
+    "UR5_RIGID_MIN_DIAGONAL_INERTIA_KGM2",
     "DEFAULT_THETA0_NM_S_RAD",
     "DEFAULT_PSI0_NM",
     "SmfcParameters",
@@ -139,7 +140,12 @@ __all__ = [
 #: (Kufieta Model C inertias, `paper` DH set, 20000 uniform random configurations, rounded
 #: down): joint 1 is lightest with the arm folded (up to 4.05 stretched out), joint 2 ranges
 #: 0.85 to 3.9, joint 3 0.52 to 0.76; the wrist values hardly change.
-UR5_MIN_DIAGONAL_INERTIA_KGM2 = (0.16, 0.85, 0.52, 0.0147, 0.00285, 0.000138)
+#: The rotor inertia of every joint (``core.robot.DEFAULT_ARMATURE_KGM2``, 0.1 kg m^2) adds
+#: to each: these are the default robot's values.
+UR5_RIGID_MIN_DIAGONAL_INERTIA_KGM2 = (0.16, 0.85, 0.52, 0.0147, 0.00285, 0.000138)
+UR5_MIN_DIAGONAL_INERTIA_KGM2 = tuple(
+    round(m + DEFAULT_ARMATURE_KGM2, 6) for m in UR5_RIGID_MIN_DIAGONAL_INERTIA_KGM2
+)
 
 _DT_DESIGN_S = 1e-3
 #: Default initial linear consequents theta_i(0) = 0.5 m_i / (1 ms) [N m s/rad].

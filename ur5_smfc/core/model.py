@@ -7,7 +7,8 @@ inertia of link i, given in DH frame i, is moved into joint i's frame. The flang
 operational frame on joint 6 at the fixed part of link 6's transform, so
 ``forward_kinematics`` is the product of the paper's eq. (6) matrices (eq. 7).
 
-Dynamics follow eq. (1) without friction: M(q) qdd + C(q, qd) qd + G(q) = tau.
+Dynamics follow eq. (1) without friction: M(q) qdd + C(q, qd) qd + G(q) = tau, with the
+joints' rotor inertia (``RobotParameters.armature_kgm2``) on the diagonal of M.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ def _build_pinocchio_model(params: RobotParameters) -> tuple[pin.Model, int]:
         inertia = rot @ link.inertia_kgm2 @ rot.T
         model.appendBodyToJoint(joint_id, pin.Inertia(link.mass_kg, com, inertia), pin.SE3.Identity())
         parent, placement = joint_id, fixed
+    model.armature = np.array(params.armature_kgm2, dtype=float)
     frame_id = model.addFrame(pin.Frame(FLANGE_FRAME, parent, _se3(placement), pin.FrameType.OP_FRAME))
     return model, frame_id
 
@@ -140,9 +142,9 @@ class Ur5Model:
 
     # -- energy -----------------------------------------------------------------------------
     def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
-        """K = qd^T M(q) qd / 2 [J] (eq. 2)."""
+        """K = qd^T M(q) qd / 2 [J] (eq. 2), rotor inertia included."""
         q, qd = _check_vector("q", q), _check_vector("qd", qd)
-        return float(pin.computeKineticEnergy(self.model, self.data, q, qd))
+        return float(0.5 * qd @ self.mass_matrix(q) @ qd)
 
     def potential_energy(self, q: np.ndarray) -> float:
         """Gravitational potential energy P(q) [J], zero at the base origin's height."""

@@ -11,10 +11,20 @@ python-control convention), and integrated over one control period with the torq
 Integration scheme (chosen by measurement, ``scripts/plant_energy_drift.py``): classical
 fourth-order Runge-Kutta. Released from rest, unforced and frictionless, from three poses,
 the arm's total energy drifts over 10 s at a 1 ms period (max |E - E0| over the swing of
-potential energy) by 1.2e-7 to 5.0e-6 with one RK4 sub-step, 2.1e-8 to 3.7e-7 with two,
-below 1e-8 with four; semi-implicit Euler drifts by 0.14 (one sub-step) and 0.012 (ten).
-The free fall reaches joint speeds far above the arm's 3.14 rad/s limit, so this is a
-worst case. Default: RK4 with two sub-steps a period (eight articulated-body evaluations).
+potential energy) as follows:
+
+=====================  ==================  ==================  ======================
+scheme                 rotor inertia 0.1   Kufieta rigid body  cost a period
+=====================  ==================  ==================  ======================
+RK4, 1 sub-step        5.3e-10 .. 4.0e-9   1.2e-7 .. 5.0e-6    4 ABA evaluations
+RK4, 2 sub-steps       3.4e-11 .. 2.5e-10  2.1e-8 .. 3.7e-7    8
+semi-implicit Euler    0.020 .. 0.038      0.14                1
+same, 10 sub-steps     0.0017 .. 0.0027    0.012               10
+=====================  ==================  ==================  ======================
+
+The free fall reaches joint speeds far above the arm's 3.14 rad/s limit, so these are
+worst cases. Default: RK4 with one sub-step; a model without rotor inertia
+(``armature_kgm2=0``) needs two to stay below 1e-6.
 
 A command that is not six finite numbers raises :class:`InvalidCommandError`; states are
 immutable, so a rejected command leaves the state untouched.
@@ -85,7 +95,7 @@ class PlantConfig:
     """
 
     dt_s: float = 1e-3
-    substeps: int = 2
+    substeps: int = 1
     integrator: Integrator = "rk4"
 
     def __post_init__(self) -> None:

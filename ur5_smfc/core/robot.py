@@ -12,6 +12,16 @@ the link's centre of mass with the parallel-axis theorem (never typed-in tensors
 
 The friction of the simulated plant (Kufieta's dead-zone Coulomb-plus-viscous model) and
 the joint limits of a UR5 CB3 are part of each set; the controller never sees the friction.
+
+Rotor inertia (armature). Kufieta's rigid-body model has none, but every joint of a real UR5
+drives its link through a harmonic drive (ratio about 100), so the motor's rotor inertia
+appears at the joint multiplied by the ratio squared. MuJoCo Menagerie's UR5e model uses
+0.1 kg m^2 on every joint; that is the default here (``armature_kgm2``). It matters most
+for wrist 3, whose link inertia about its axis is only 1.4e-4 kg m^2: against the 0.65 N m
+of Coulomb friction such a joint cannot be held by any controller sampled at 1 kHz
+(stability caps its feedback gain near 2 I / dt = 0.28 N m s/rad). ``armature_kgm2=0``
+gives Kufieta's model exactly. The armature is part of M(q), so the controller's nominal
+model sees it (scaled) like every other element of M.
 """
 
 from __future__ import annotations
@@ -27,6 +37,7 @@ __all__ = [
     "JOINT_NAMES",
     "N_JOINTS",
     "PARAMETER_SET_NAMES",
+    "DEFAULT_ARMATURE_KGM2",
     "DhParameters",
     "Cylinder",
     "LinkInertia",
@@ -286,6 +297,7 @@ class RobotParameters:
         gravity_m_s2: gravity in the base frame [m/s^2].
         friction: plant friction.
         limits: actuator and range limits.
+        armature_kgm2: reflected rotor inertia added to each joint [kg m^2].
     """
 
     name: str
@@ -294,8 +306,13 @@ class RobotParameters:
     gravity_m_s2: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
     friction: FrictionParameters = field(default_factory=lambda: _KUFIETA_FRICTION)
     limits: JointLimits = field(default_factory=lambda: _UR5_LIMITS)
+    armature_kgm2: np.ndarray = field(default_factory=lambda: np.full(N_JOINTS, DEFAULT_ARMATURE_KGM2))
 
     def __post_init__(self) -> None:
+        armature = _frozen_array(self.armature_kgm2, (N_JOINTS,), "armature_kgm2")
+        if np.any(armature < 0):
+            raise ConfigurationError("armature_kgm2", armature.tolist(), "non-negative values [kg m^2]")
+        object.__setattr__(self, "armature_kgm2", armature)
         if len(self.links) != N_JOINTS or not all(isinstance(k, LinkInertia) for k in self.links):
             raise ConfigurationError("links", self.links, f"{N_JOINTS} LinkInertia entries")
         object.__setattr__(self, "links", tuple(self.links))
@@ -303,6 +320,9 @@ class RobotParameters:
 
 
 _MM = 1e-3
+
+#: Reflected rotor inertia of every joint [kg m^2] (MuJoCo Menagerie's UR5e value).
+DEFAULT_ARMATURE_KGM2 = 0.1
 
 _DH_SETS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
     # name: (d_1..d_6, a_1..a_6) [m]
@@ -366,11 +386,12 @@ _UR5_LIMITS = JointLimits(
 )
 
 
-def robot_parameters(name: str = "paper") -> RobotParameters:
+def robot_parameters(name: str = "paper", armature_kgm2: float | np.ndarray = DEFAULT_ARMATURE_KGM2) -> RobotParameters:
     """The named parameter set: ``"paper"``, ``"ur5_cb3"`` or ``"kufieta_model_c"``.
 
     The kinematics differ between sets; the inertial data (Kufieta's Model C), the plant
-    friction and the limits are shared.
+    friction and the limits are shared. ``armature_kgm2`` is the rotor inertia of every
+    joint (a number or six) [kg m^2]; 0 gives Kufieta's rigid-body model exactly.
 
     Raises:
         ConfigurationError: for an unknown name.
@@ -382,4 +403,5 @@ def robot_parameters(name: str = "paper") -> RobotParameters:
         name=name,
         dh=DhParameters(d_m=d, a_m=a, alpha_rad=_ALPHA),
         links=kufieta_model_c_links(),
+        armature_kgm2=np.broadcast_to(np.asarray(armature_kgm2, dtype=float), (N_JOINTS,)),
     )

@@ -1,0 +1,172 @@
+"""Conversions between the stack's standard messages and numpy arrays (no maths here).
+
+Times: a step k of period dt is stamped k * dt exactly, in integer nanoseconds, so the
+stamps of every node agree bit for bit. Poses travel as position + unit quaternion
+(geometry_msgs/Pose); :func:`ur5_smfc.core.rotations` does the conversions, and the
+in-process simulation applies the same round trip (see ``core.simulation``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ur5_smfc.core.errors import InvalidCommandError
+from ur5_smfc.core.robot import JOINT_NAMES, N_JOINTS
+from ur5_smfc.core.rotations import matrix_to_quaternion, quaternion_to_matrix
+
+__all__ = [
+    "NS_PER_S",
+    "stamp_to_ns",
+    "ns_to_stamp",
+    "joint_state_message",
+    "joint_state_arrays",
+    "effort_command_message",
+    "effort_from_message",
+    "pose_message",
+    "pose_from_message",
+    "joint_reference_message",
+    "joint_reference_from_message",
+]
+
+NS_PER_S = 1_000_000_000
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds."""
+    return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    """Integer nanoseconds -> builtin_interfaces/Time."""
+    sec, nanosec = divmod(int(ns), NS_PER_S)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def joint_state_message(
+    stamp_ns: int, q: np.ndarray, qd: np.ndarray, effort: np.ndarray, names: Sequence[str] = JOINT_NAMES
+) -> JointState:
+    """sensor_msgs/JointState with position [rad], velocity [rad/s], effort [N m]."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.name = list(names)
+    msg.position = q.tolist()
+    msg.velocity = qd.tolist()
+    msg.effort = effort.tolist()
+    return msg
+
+
+def _ordered(msg_names: Sequence[str], values: Sequence[float], field: str, names: Sequence[str]) -> np.ndarray:
+    arr = np.asarray(values, dtype=float)
+    if len(msg_names) == 0:
+        if arr.shape != (len(names),):
+            raise InvalidCommandError(f"{field} has {arr.size} values, expected {len(names)} (no joint names given)")
+        return arr
+    if list(msg_names) == list(names):
+        if arr.shape != (len(names),):
+            raise InvalidCommandError(f"{field} has {arr.size} values for {len(msg_names)} joints")
+        return arr
+    unknown = sorted(set(msg_names) - set(names))
+    if unknown:
+        raise InvalidCommandError(f"unknown joint names {unknown}")
+    if len(msg_names) != len(set(msg_names)) or len(msg_names) != len(names):
+        raise InvalidCommandError(f"joint names {list(msg_names)} must name each of the {len(names)} joints once")
+    if arr.shape != (len(msg_names),):
+        raise InvalidCommandError(f"{field} has {arr.size} values for {len(msg_names)} joints")
+    index = {n: i for i, n in enumerate(msg_names)}
+    return arr[[index[n] for n in names]]
+
+
+def joint_state_arrays(msg: JointState, names: Sequence[str] = JOINT_NAMES) -> tuple[int, np.ndarray, np.ndarray]:
+    """(stamp [ns], q [rad], qd [rad/s]) of a JointState, reordered to ``names``.
+
+    Raises:
+        InvalidCommandError: unknown or missing joint names, or wrong lengths.
+    """
+    q = _ordered(msg.name, msg.position, "position", names)
+    qd = _ordered(msg.name, msg.velocity, "velocity", names)
+    return stamp_to_ns(msg.header.stamp), q, qd
+
+
+def effort_command_message(stamp_ns: int, tau: np.ndarray, names: Sequence[str] = JOINT_NAMES) -> JointState:
+    """The controller's command: a JointState with only the effort field [N m], stamped with
+    the stamp of the state it answers."""
+    msg = JointState()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.name = list(names)
+    msg.effort = tau.tolist()
+    return msg
+
+
+def effort_from_message(msg: JointState, names: Sequence[str] = JOINT_NAMES) -> tuple[int, np.ndarray]:
+    """(stamp [ns], tau [N m]) of an effort command, reordered to ``names``.
+
+    Raises:
+        InvalidCommandError: unknown joint names or a wrong number of values. Finite values
+        are not checked here (the plant does it).
+    """
+    return stamp_to_ns(msg.header.stamp), _ordered(msg.name, msg.effort, "effort", names)
+
+
+def pose_message(stamp_ns: int, pose: np.ndarray, frame_id: str = "base") -> PoseStamped:
+    """geometry_msgs/PoseStamped of a 4x4 pose [m]."""
+    msg = PoseStamped()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.header.frame_id = frame_id
+    w, x, y, z = matrix_to_quaternion(pose[:3, :3]).tolist()
+    p = msg.pose.position
+    p.x, p.y, p.z = (float(v) for v in pose[:3, 3])
+    o = msg.pose.orientation
+    o.w, o.x, o.y, o.z = w, x, y, z
+    return msg
+
+
+def pose_from_message(msg: PoseStamped) -> tuple[int, np.ndarray]:
+    """(stamp [ns], 4x4 pose) of a PoseStamped; the quaternion is normalized."""
+    o, p = msg.pose.orientation, msg.pose.position
+    pose = np.eye(4)
+    pose[:3, :3] = quaternion_to_matrix(np.array([o.w, o.x, o.y, o.z]))
+    pose[:3, 3] = (p.x, p.y, p.z)
+    return stamp_to_ns(msg.header.stamp), pose
+
+
+def joint_reference_message(
+    stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, names: Sequence[str] = JOINT_NAMES
+) -> JointTrajectory:
+    """trajectory_msgs/JointTrajectory with one point (time_from_start 0) holding the
+    reference positions [rad], velocities [rad/s] and accelerations [rad/s^2] for the
+    instant ``stamp_ns``."""
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_stamp(stamp_ns)
+    msg.joint_names = list(names)
+    point = JointTrajectoryPoint()
+    point.positions = q.tolist()
+    point.velocities = qd.tolist()
+    point.accelerations = qdd.tolist()
+    point.time_from_start = Duration(sec=0, nanosec=0)
+    msg.points = [point]
+    return msg
+
+
+def joint_reference_from_message(
+    msg: JointTrajectory, names: Sequence[str] = JOINT_NAMES
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """(stamp [ns], q_d, qd_d, qdd_d) of a one-point JointTrajectory; missing velocities or
+    accelerations are zero.
+
+    Raises:
+        InvalidCommandError: not exactly one point, or names/lengths that do not match.
+    """
+    if len(msg.points) != 1:
+        raise InvalidCommandError(f"joint reference must hold exactly one point, got {len(msg.points)}")
+    point = msg.points[0]
+    zeros = [0.0] * N_JOINTS
+    q = _ordered(msg.joint_names, point.positions, "positions", names)
+    qd = _ordered(msg.joint_names, point.velocities if len(point.velocities) else zeros, "velocities", names)
+    qdd = _ordered(msg.joint_names, point.accelerations if len(point.accelerations) else zeros, "accelerations", names)
+    return stamp_to_ns(msg.header.stamp), q, qd, qdd

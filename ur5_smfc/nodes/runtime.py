@@ -1,0 +1,109 @@
+"""How every node of the stack runs: init, the EventsExecutor loop, signals, shutdown.
+
+rclpy 7.1's ``EventsExecutor.spin()`` busy-loops without running timers on this platform
+(measured: 0 timer callbacks in 2 s at 90 % CPU, while ``spin_once`` and
+``spin_until_future_complete`` with a timeout run them), so nodes spin in slices of
+``spin_until_future_complete(never_done, timeout_sec=...)``, which returns to Python only
+once a slice. SIGINT and SIGTERM are caught by our own handler (rclpy is told not to
+install its own, which would shut the context down at once and drop pending work); the
+loop then ends, the node's ``on_shutdown`` runs, and the process exits with status 0.
+A configuration error found at start-up is logged naming the parameter and exits with
+status 2.
+"""
+
+from __future__ import annotations
+
+import signal
+from collections.abc import Callable, Sequence
+from types import FrameType
+from typing import Any, Protocol
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+
+from ur5_smfc.core.errors import ConfigurationError
+
+__all__ = ["EXIT_OK", "EXIT_CONFIGURATION", "EXIT_FAILURE", "StopFlag", "StackNode", "run_node"]
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_CONFIGURATION = 2
+
+_SPIN_SLICE_S = 0.1
+
+
+class StopFlag:
+    """Counts SIGINT/SIGTERM deliveries; installed before ``rclpy.init``."""
+
+    def __init__(self) -> None:
+        """A flag with no signal received yet."""
+        self.count = 0
+        self.signal_name = ""
+        self._previous: dict[int, Any] = {}
+
+    def install(self) -> None:
+        """Catch SIGINT and SIGTERM."""
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            self._previous[signum] = signal.signal(signum, self._handle)
+
+    def restore(self) -> None:
+        """Put the previous handlers back."""
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        del frame
+        self.count += 1
+        self.signal_name = signal.Signals(signum).name
+
+
+class StackNode(Protocol):
+    """What :func:`run_node` needs of a node besides rclpy's Node."""
+
+    def on_shutdown(self) -> None:
+        """Called once after the spin loop ends, before the node is destroyed."""
+
+    @property
+    def finished(self) -> bool:
+        """True when the node has nothing more to do and the process may exit."""
+
+
+def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
+    """Run the node ``factory()`` until SIGINT/SIGTERM or ``node.finished``; return the exit status."""
+    stop = StopFlag()
+    stop.install()
+    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+    node: Any = None
+    executor: EventsExecutor | None = None
+    status = EXIT_OK
+    try:
+        node = factory()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        never: Future = Future()
+        while stop.count == 0 and rclpy.ok() and not getattr(node, "finished", False):
+            executor.spin_until_future_complete(never, timeout_sec=_SPIN_SLICE_S)
+        if stop.count:
+            node.get_logger().info(f"{stop.signal_name} received: shutting down")
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigurationError as err:
+        get_logger(name).error(f"invalid configuration: {err}")
+        status = EXIT_CONFIGURATION
+    finally:
+        if node is not None:
+            try:
+                node.on_shutdown()
+            finally:
+                if executor is not None:
+                    executor.remove_node(node)
+                node.destroy_node()
+        rclpy.try_shutdown()
+        stop.restore()
+    return status
