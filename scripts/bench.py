@@ -1,0 +1,93 @@
+#!/usr/bin/env python3
+"""Performance figures of ur5_smfc as JSON: ``bench.py --out FILE [--only SECTION ...]``.
+
+Each section is a function returning a JSON-ready dict, registered in :data:`SECTIONS`
+under its name; the script runs the chosen sections (all by default) in order, prints the
+combined JSON to stdout and writes it to ``--out``. To add a section (the controller loop,
+the ROS lockstep...), write ``def my_section(args) -> dict`` and register it with
+``@section("name")``; its options, if any, go in :func:`build_parser`.
+
+Sections:
+  ik   cold solves from q_home (1,000 random reachable poses), tracking of trajectory 2 at
+       1 kHz, covariance resetting, the printed trajectory 2, and the recorded real-arm poses
+       (``ur5_smfc.analysis.ik_benchmark.run_ik_benchmark``); about a minute.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from ur5_smfc.analysis.ik_benchmark import run_ik_benchmark
+
+DEFAULT_RECORDED = Path(__file__).resolve().parents[2] / "shared" / "data" / "ur5_recorded"
+
+SectionFn = Callable[[argparse.Namespace], dict[str, Any]]
+#: Section name -> function(args) -> JSON-ready dict, in registration order.
+SECTIONS: dict[str, SectionFn] = {}
+
+
+def section(name: str) -> Callable[[SectionFn], SectionFn]:
+    """Register ``fn`` as the benchmark section ``name``."""
+
+    def register(fn: SectionFn) -> SectionFn:
+        if name in SECTIONS:
+            raise ValueError(f"benchmark section {name!r} registered twice")
+        SECTIONS[name] = fn
+        return fn
+
+    return register
+
+
+@section("ik")
+def ik_section(args: argparse.Namespace) -> dict[str, Any]:
+    """EKF and Levenberg-Marquardt inverse kinematics (see ur5_smfc.analysis.ik_benchmark)."""
+    data = Path(args.recorded_data) if args.recorded_data else None
+    if data is not None and not any(data.glob("*/log_q_actual.csv")):
+        data = None
+    return run_ik_benchmark(n_poses=args.ik_poses, pose_seed=args.ik_seed, recorded_data_dir=data)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line (every section's options included)."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", required=True, type=Path, help="JSON file to write")
+    parser.add_argument(
+        "--only", nargs="+", choices=list(SECTIONS), metavar="SECTION",
+        help=f"sections to run (default: all of {', '.join(SECTIONS)})",
+    )
+    ik = parser.add_argument_group("ik section")
+    ik.add_argument("--ik-poses", type=int, default=1000, help="random reachable poses for the cold solves")
+    ik.add_argument("--ik-seed", type=int, default=20220131, help="seed of the random poses")
+    ik.add_argument(
+        "--recorded-data", default=str(DEFAULT_RECORDED),
+        help="directory of the recorded UR5 logs (skipped when absent; '' to skip)",
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the chosen sections, print and write the JSON."""
+    args = build_parser().parse_args(argv)
+    if args.ik_poses < 1:
+        print("--ik-poses must be >= 1", file=sys.stderr)
+        return 2
+    report: dict[str, Any] = {}
+    for name in args.only or list(SECTIONS):
+        t0 = time.perf_counter()
+        report[name] = SECTIONS[name](args)
+        report[name]["section_wall_time_s"] = round(time.perf_counter() - t0, 1)
+    text = json.dumps(report, indent=2)
+    print(text)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,406 @@
+"""Figures of the inverse-kinematics solvers: cold solves, tracking, recorded real-arm poses.
+
+Everything here is measurement (wall-clock timing, reading the recorded logs), so it lives
+outside ``ur5_smfc.core``. :func:`run_ik_benchmark` produces the IK section of
+``scripts/bench.py``; the pieces (:func:`cold_solve_figures`, :func:`tracking_figures`,
+:func:`recorded_movement_figures`) are reusable by tests and other benchmarks.
+
+Definitions used throughout:
+
+- a pose is *solved* when the solution's flange pose is within ``1e-6`` m and ``1e-6`` rad
+  of the target (checked independently by forward kinematics, not by the solver's flag);
+- times are wall-clock ``time.perf_counter`` around ``solver.solve`` only [ms or us];
+- iterations are updates (EKF) or damped steps (LM), one Pinocchio kinematics pass each.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from ur5_smfc.analysis.ur5_logs import RecordedMovement, load_movement, movement_dirs
+from ur5_smfc.core.feasibility import check_trajectory
+from ur5_smfc.core.ik import Q_HOME_RAD, EkfIk, LevenbergMarquardtIk, pose_error
+from ur5_smfc.core.model import Ur5Model
+from ur5_smfc.core.robot import robot_parameters
+from ur5_smfc.core.rotations import make_pose, rotvec_to_matrix
+from ur5_smfc.core.trajectory import paper_trajectory_2, sample_times
+
+__all__ = [
+    "SOLVED_POSITION_M",
+    "SOLVED_ORIENTATION_RAD",
+    "RecordedIkFigures",
+    "random_reachable_poses",
+    "cold_solve_figures",
+    "tracking_figures",
+    "recorded_movement_figures",
+    "recorded_poses",
+    "solve_recorded_movement",
+    "run_ik_benchmark",
+]
+
+#: Acceptance of a cold solve [m] and [rad].
+SOLVED_POSITION_M = 1e-6
+SOLVED_ORIENTATION_RAD = 1e-6
+
+Solver = EkfIk | LevenbergMarquardtIk
+
+
+def random_reachable_poses(model: Ur5Model, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` joint vectors drawn uniformly within the limits (generator ``seed``) and their
+    flange poses: ``(q (n, 6) [rad], poses (n, 4, 4))``."""
+    lim = model.params.limits
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(lim.position_lower_rad, lim.position_upper_rad, size=(n, 6))
+    return q, np.array([model.forward_kinematics(qi) for qi in q])
+
+
+def _stats(values: np.ndarray, scale: float = 1.0) -> dict[str, float]:
+    v = np.asarray(values, dtype=float) * scale
+    if v.size == 0:
+        return {}
+    return {
+        "mean": float(v.mean()),
+        "median": float(np.median(v)),
+        "p99": float(np.percentile(v, 99)),
+        "max": float(v.max()),
+    }
+
+
+def cold_solve_figures(
+    solver: Solver, model: Ur5Model, poses: np.ndarray, q_seed: np.ndarray = Q_HOME_RAD
+) -> dict[str, Any]:
+    """Solve every pose from the same seed; fraction solved, iterations, time, accuracy.
+
+    Returns a JSON-ready dict: ``solved_fraction``, ``solver_converged_fraction``,
+    ``iterations`` and ``time_ms`` statistics (mean, median, p99, max), ``restarted_fraction``,
+    and the position / orientation errors of the solved poses (median, max).
+    """
+    n = len(poses)
+    solved = np.zeros(n, dtype=bool)
+    flagged = np.zeros(n, dtype=bool)
+    iterations = np.zeros(n)
+    restarts = np.zeros(n)
+    times = np.zeros(n)
+    pos_err = np.zeros(n)
+    rot_err = np.zeros(n)
+    for i, target in enumerate(poses):
+        t0 = time.perf_counter()
+        result = solver.solve(target, q_seed)
+        times[i] = time.perf_counter() - t0
+        pos_err[i], rot_err[i] = pose_error(target, model.forward_kinematics(result.q))
+        solved[i] = pos_err[i] < SOLVED_POSITION_M and rot_err[i] < SOLVED_ORIENTATION_RAD
+        flagged[i] = result.converged
+        iterations[i] = result.iterations
+        restarts[i] = result.restarts
+    return {
+        "poses": n,
+        "solved_fraction": float(solved.mean()),
+        "solver_converged_fraction": float(flagged.mean()),
+        "converged_flag_matches_check": bool(np.all(flagged <= solved)),
+        "restarted_fraction": float((restarts > 0).mean()),
+        "iterations": _stats(iterations),
+        "time_ms": _stats(times, 1e3),
+        "solved_position_error_m": {"median": float(np.median(pos_err[solved])), "max": float(pos_err[solved].max())}
+        if solved.any()
+        else {},
+        "solved_orientation_error_rad": {
+            "median": float(np.median(rot_err[solved])),
+            "max": float(rot_err[solved].max()),
+        }
+        if solved.any()
+        else {},
+    }
+
+
+def tracking_figures(
+    solver: Solver, model: Ur5Model, poses: np.ndarray, q_start: np.ndarray, repeats: int = 3
+) -> dict[str, Any]:
+    """Track ``poses`` (one per control period), each solve warm-started from the last.
+
+    The first pose is solved from ``q_start`` and not timed. The whole pass is repeated
+    ``repeats`` times (identical results; only the timing differs) and the per-step time
+    statistics are over every timed step of every pass [us].
+    """
+    first = solver.solve(poses[0], q_start)
+    step_times: list[float] = []
+    for _ in range(repeats):
+        q = first.q
+        iterations, converged, pos_err, rot_err, qs = [], [], [], [], [q]
+        for target in poses[1:]:
+            t0 = time.perf_counter()
+            result = solver.solve(target, q)
+            step_times.append(time.perf_counter() - t0)
+            q = result.q
+            qs.append(q)
+            iterations.append(result.iterations)
+            converged.append(result.converged)
+            pos_err.append(result.position_error_m)
+            rot_err.append(result.orientation_error_rad)
+    q_all = np.array(qs)
+    true_err = np.array([pose_error(target, model.forward_kinematics(qk)) for target, qk in zip(poses, q_all)])
+    step = np.abs(np.diff(q_all, axis=0)).max(axis=1)
+    return {
+        "steps": len(poses) - 1,
+        "first_solve": {"converged": bool(first.converged), "iterations": int(first.iterations), "q_rad": first.q.tolist()},
+        "all_converged": bool(all(converged)),
+        "max_position_error_m": float(true_err[:, 0].max()),
+        "max_orientation_error_rad": float(true_err[:, 1].max()),
+        "iterations": {"mean": float(np.mean(iterations)), "max": int(np.max(iterations))},
+        "time_per_step_us": _stats(np.array(step_times), 1e6),
+        "max_joint_step_rad": float(step.max()),
+    }
+
+
+@dataclass(frozen=True, eq=False)
+class RecordedIkFigures:
+    """Recorded TCP poses solved in sequence (see :func:`solve_recorded_movement`).
+
+    Attributes:
+        name: movement name.
+        q: (N, 6) solutions [rad]; q_actual: (N, 6) the arm's measured joints [rad].
+        converged: (N,) solver flag; position_error_m, orientation_error_rad: (N,) FK of the
+            solution against the recorded pose.
+        singular_value_min: (N,) smallest singular value of J(q_actual).
+        iterations: (N,); time_s: (N,) wall time of each solve.
+    """
+
+    name: str
+    q: np.ndarray
+    q_actual: np.ndarray
+    converged: np.ndarray
+    position_error_m: np.ndarray
+    orientation_error_rad: np.ndarray
+    singular_value_min: np.ndarray
+    iterations: np.ndarray
+    time_s: np.ndarray
+
+    @property
+    def deviation_rad(self) -> np.ndarray:
+        """(N,) largest joint difference to q_actual [rad]."""
+        return np.abs(self.q - self.q_actual).max(axis=1)
+
+    @property
+    def step_rad(self) -> np.ndarray:
+        """(N-1,) largest joint change between consecutive solutions [rad]."""
+        return np.abs(np.diff(self.q, axis=0)).max(axis=1)
+
+    @property
+    def recorded_step_rad(self) -> np.ndarray:
+        """(N-1,) largest joint change between consecutive recorded samples [rad]."""
+        return np.abs(np.diff(self.q_actual, axis=0)).max(axis=1)
+
+    def reached(self, tolerance: float = 1e-9) -> np.ndarray:
+        """(N,) FK of the solution within ``tolerance`` (m and rad) of the recorded pose."""
+        return (self.position_error_m <= tolerance) & (self.orientation_error_rad <= tolerance)
+
+    def summary(self, singular_value_min: float = 0.01, reach_tolerance: float = 1e-9) -> dict[str, Any]:
+        """JSON-ready figures, split at ``singular_value_min`` (of J(q_actual))."""
+        regular = self.singular_value_min >= singular_value_min
+        reached = self.reached(reach_tolerance)
+        dev = self.deviation_rad
+        step, rec = self.step_rad, self.recorded_step_rad
+        unreached = ~reached
+        return {
+            "samples": int(self.q.shape[0]),
+            "reached_fraction": float(reached.mean()),
+            "unreached": int(unreached.sum()),
+            "unreached_all_near_singular": bool(np.all(~regular[unreached])),
+            "unreached_max_position_error_m": float(self.position_error_m[unreached].max()) if unreached.any() else 0.0,
+            "unreached_max_orientation_error_rad": (
+                float(self.orientation_error_rad[unreached].max()) if unreached.any() else 0.0
+            ),
+            "regular_samples": int(regular.sum()),
+            "regular_reached_fraction": float(reached[regular].mean()) if regular.any() else None,
+            "regular_max_deviation_rad": float(dev[regular].max()) if regular.any() else None,
+            "near_singular_samples": int((~regular).sum()),
+            "near_singular_min_singular_value": float(self.singular_value_min.min()),
+            "near_singular_deviation_rad": _stats(dev[~regular]) if (~regular).any() else {},
+            "max_step_rad": float(step.max()),
+            "max_recorded_step_rad": float(rec.max()),
+            "steps_exceeding_recorded_step_by_1e-4_rad": int((step > rec + 1e-4).sum()),
+            "iterations": {"mean": float(self.iterations.mean()), "max": int(self.iterations.max())},
+            "time_per_solve_us": _stats(self.time_s, 1e6),
+        }
+
+
+def recorded_poses(movement: RecordedMovement) -> np.ndarray:
+    """(N, 4, 4) poses of ``log_tool_vector`` (xyz [m], rotation vector [rad])."""
+    tv = movement["tool_vector"]
+    return make_pose(rotvec_to_matrix(tv[:, 3:]), tv[:, :3])
+
+
+def solve_recorded_movement(solver: Solver, model: Ur5Model, movement: RecordedMovement) -> RecordedIkFigures:
+    """Solve the recorded TCP poses in order, each seeded from the previous solution.
+
+    The first sample is seeded from the first measured joint vector (the arm's
+    configuration when the log starts).
+    """
+    poses = recorded_poses(movement)
+    q_actual = movement["q_actual"]
+    n = poses.shape[0]
+    q_out = np.zeros((n, 6))
+    converged = np.zeros(n, dtype=bool)
+    iterations = np.zeros(n, dtype=int)
+    times = np.zeros(n)
+    errors = np.zeros((n, 2))
+    q = q_actual[0]
+    for k in range(n):
+        t0 = time.perf_counter()
+        result = solver.solve(poses[k], q)
+        times[k] = time.perf_counter() - t0
+        q = result.q
+        q_out[k], converged[k], iterations[k] = q, result.converged, result.iterations
+        errors[k] = pose_error(poses[k], model.forward_kinematics(q))
+    sigma = np.array([np.linalg.svd(model.jacobian(qa), compute_uv=False)[-1] for qa in q_actual])
+    return RecordedIkFigures(
+        movement.name, q_out, q_actual.copy(), converged, errors[:, 0], errors[:, 1], sigma, iterations, times
+    )
+
+
+def recorded_movement_figures(solver: Solver, model: Ur5Model, data_dir: str | Path) -> dict[str, Any]:
+    """:meth:`RecordedIkFigures.summary` for every movement under ``data_dir``."""
+    out = {}
+    for directory in movement_dirs(data_dir):
+        movement = load_movement(directory, ("q_actual", "tool_vector"))
+        out[movement.name] = solve_recorded_movement(solver, model, movement).summary()
+    return out
+
+
+def _pinocchio_call_us(model: Ur5Model, n: int = 20000) -> float:
+    """Median-of-5 cost of one frame-Jacobian call from Python [us]: the machine's yardstick."""
+    q = np.array([0.1, -1.2, 1.0, -1.5, 0.3, 0.2])
+    data = model.model.createData()
+    best = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(n // 5):
+            pin.computeFrameJacobian(model.model, data, q, model.flange_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        best.append((time.perf_counter() - t0) / (n // 5) * 1e6)
+    return float(np.median(best))
+
+
+def _environment(model: Ur5Model) -> dict[str, Any]:
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+    return {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "pinocchio": pin.__version__,
+        "cpu_count": os.cpu_count(),
+        "load_average_1_5_15min": [round(x, 2) for x in load],
+        "pinocchio_frame_jacobian_call_us": round(_pinocchio_call_us(model), 3),
+    }
+
+
+def _timed(fn: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    out = fn()
+    out["wall_time_s"] = round(time.perf_counter() - t0, 2)
+    return out
+
+
+def run_ik_benchmark(
+    n_poses: int = 1000,
+    pose_seed: int = 20220131,
+    recorded_data_dir: str | Path | None = None,
+    tracking_repeats: int = 3,
+) -> dict[str, Any]:
+    """The IK figures of ``scripts/bench.py --only ik`` as a JSON-ready dict.
+
+    Sections: ``environment``; ``cold_solves`` (``n_poses`` random reachable poses from
+    q_home, ``paper`` set, for the EKF and LM solvers, each pure, with restarts inside the
+    200-iteration cap, and with restarts inside a 5 ms budget); ``covariance_resetting``
+    (the EKF with and without the reset rule); ``tracking`` (trajectory 2, radius 0.1 m,
+    one revolution, 1 kHz, warm-started); ``printed_trajectory_2`` (radius 1 m: its start
+    pose and the feasibility verdict); ``recorded`` (``ur5_cb3`` set, when the data exist).
+    """
+    paper = Ur5Model(robot_parameters("paper"))
+    _, poses = random_reachable_poses(paper, n_poses, pose_seed)
+    out: dict[str, Any] = {"environment": _environment(paper)}
+
+    unbounded = {"max_restarts": 1_000_000, "max_iterations": 1_000_000, "time_budget_s": 5e-3}
+    configs: dict[str, dict[str, Any]] = {
+        "pure (one attempt, 200 iterations)": {},
+        "restarts within 200 iterations": {"max_restarts": 1_000},
+        "restarts within 5 ms": unbounded,
+    }
+    cold: dict[str, Any] = {
+        "seed_q_rad": Q_HOME_RAD.tolist(),
+        "pose_seed": pose_seed,
+        "criterion": {"position_m": SOLVED_POSITION_M, "orientation_rad": SOLVED_ORIENTATION_RAD},
+        "solver_tolerance": {"position_m": 1e-10, "orientation_rad": 1e-10},
+    }
+    for solver_name, cls in (("ekf", EkfIk), ("levenberg_marquardt", LevenbergMarquardtIk)):
+        cold[solver_name] = {
+            name: _timed(lambda o=opts: cold_solve_figures(cls(paper, **o), paper, poses)) for name, opts in configs.items()
+        }
+    out["cold_solves"] = cold
+
+    constant_r = {"measurement_noise_gain": 0.0, "measurement_noise_position": 1e-2, "measurement_noise_rotation": 1e-2}
+    reset_poses = poses[: min(200, n_poses)]
+    variants = {
+        "default (residual-scaled R, reset)": {},
+        "default R, no reset": {"covariance_reset": False},
+        "constant R = 1e-2, reset": constant_r,
+        "constant R = 1e-2, no reset": {**constant_r, "covariance_reset": False},
+    }
+    out["covariance_resetting"] = {
+        "poses": len(reset_poses),
+        **{
+            name: {
+                k: v
+                for k, v in cold_solve_figures(EkfIk(paper, **opts), paper, reset_poses).items()
+                if k in ("solved_fraction", "iterations")
+            }
+            for name, opts in variants.items()
+        },
+    }
+
+    trajectory = paper_trajectory_2(0.1)
+    track_poses = trajectory.sample_many(sample_times(trajectory.duration_s, 1e-3)).poses
+    out["tracking"] = {
+        "trajectory": "paper trajectory 2, radius 0.1 m, one revolution, dt 1 ms, paper set",
+        "ekf": tracking_figures(EkfIk(paper), paper, track_poses, Q_HOME_RAD, tracking_repeats),
+        "levenberg_marquardt": tracking_figures(
+            LevenbergMarquardtIk(paper), paper, track_poses, Q_HOME_RAD, tracking_repeats
+        ),
+    }
+
+    printed = paper_trajectory_2(1.0)
+    start = printed.sample(0.0).pose
+    res = EkfIk(paper).solve(start, Q_HOME_RAD)
+    strict_message = None
+    try:
+        EkfIk(paper, strict=True).solve(start, Q_HOME_RAD)
+    except Exception as exc:  # noqa: BLE001 - reported, not handled
+        strict_message = f"{type(exc).__name__}: {exc}"
+    feas = check_trajectory(paper, EkfIk(paper), printed, 1e-3, Q_HOME_RAD)
+    out["printed_trajectory_2"] = {
+        "start_pose_position_m": start[:3, 3].tolist(),
+        "converged": bool(res.converged),
+        "residual": res.residual,
+        "position_error_m": res.position_error_m,
+        "iterations": res.iterations,
+        "strict_mode": strict_message,
+        "feasibility": feas.summary(),
+    }
+
+    if recorded_data_dir is not None and movement_dirs(recorded_data_dir):
+        cb3 = Ur5Model(robot_parameters("ur5_cb3"))
+        out["recorded"] = {
+            "data": str(recorded_data_dir),
+            "ekf": _timed(lambda: recorded_movement_figures(EkfIk(cb3), cb3, recorded_data_dir)),
+            "levenberg_marquardt": _timed(
+                lambda: recorded_movement_figures(LevenbergMarquardtIk(cb3), cb3, recorded_data_dir)
+            ),
+        }
+    return out
