@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
+import pinocchio as pin
 
 from ur5_smfc.core.errors import ConfigurationError, InvalidCommandError
 from ur5_smfc.core.model import Ur5Model
@@ -136,16 +137,16 @@ def friction_torque(qd: np.ndarray, friction: FrictionParameters) -> np.ndarray:
     """Joint friction torque F(qd) [N m] opposing the motion, per ``friction.model``.
 
     ``kufieta``: zero for |v| <= dead zone, else Fc sign(v_dz) + Fv v_dz with
-    v_dz = v - dead_zone sign(v). ``tanh``: Fc tanh(v / v_s) + Fv v. ``none``: zero.
+    v_dz = v - dead_zone sign(v), that is sign(v) (Fc + Fv (|v| - dead_zone)).
+    ``tanh``: Fc tanh(v / v_s) + Fv v. ``none``: zero.
     """
     v = np.asarray(qd, dtype=float)
     if friction.model == "none":
         return np.zeros_like(v)
     if friction.model == "tanh":
         return friction.coulomb_nm * np.tanh(v / friction.tanh_velocity_rad_s) + friction.viscous_nms * v
-    outside = np.abs(v) > friction.dead_zone_rad_s
-    v_dz = np.where(outside, v - friction.dead_zone_rad_s * np.sign(v), 0.0)
-    return np.where(outside, friction.coulomb_nm * np.sign(v_dz) + friction.viscous_nms * v_dz, 0.0)
+    excess = np.abs(v) - friction.dead_zone_rad_s
+    return np.sign(v) * (friction.coulomb_nm + friction.viscous_nms * excess) * (excess > 0.0)
 
 
 def validate_torque(tau_nm: object) -> np.ndarray:
@@ -224,15 +225,30 @@ class Ur5Plant:
         return self.model.kinetic_energy(state.q, state.qd) + self.model.potential_energy(state.q)
 
 
+def _qdd(params: PlantParams, q: np.ndarray, qd: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Joint accelerations of eq. (1) with friction (Pinocchio's ABA, no argument checks)."""
+    m = params.model
+    return pin.aba(m.model, m.data, q, qd, u - friction_torque(qd, params.friction)).copy()
+
+
 def _rk4(t: float, x: np.ndarray, u: np.ndarray, params: PlantParams, h: float) -> np.ndarray:
-    k1 = dynamics(t, x, u, params)
-    k2 = dynamics(t + h / 2, x + h / 2 * k1, u, params)
-    k3 = dynamics(t + h / 2, x + h / 2 * k2, u, params)
-    k4 = dynamics(t + h, x + h * k3, u, params)
-    return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    del t
+    q, v = x[:N_JOINTS], x[N_JOINTS:]
+    a1 = _qdd(params, q, v, u)
+    v2 = v + 0.5 * h * a1
+    a2 = _qdd(params, q + 0.5 * h * v, v2, u)
+    v3 = v + 0.5 * h * a2
+    a3 = _qdd(params, q + 0.5 * h * v2, v3, u)
+    v4 = v + h * a3
+    a4 = _qdd(params, q + h * v3, v4, u)
+    out = np.empty(2 * N_JOINTS)
+    out[:N_JOINTS] = q + h / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4)
+    out[N_JOINTS:] = v + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return out
 
 
 def _semi_implicit_euler(t: float, x: np.ndarray, u: np.ndarray, params: PlantParams, h: float) -> np.ndarray:
-    qdd = dynamics(t, x, u, params)[N_JOINTS:]
-    qd = x[N_JOINTS:] + h * qdd
-    return np.concatenate((x[:N_JOINTS] + h * qd, qd))
+    del t
+    q, v = x[:N_JOINTS], x[N_JOINTS:]
+    qd = v + h * _qdd(params, q, v, u)
+    return np.concatenate((q + h * qd, qd))

@@ -183,6 +183,8 @@ def matrix_to_quaternion(R: ArrayLike) -> np.ndarray:
         (..., 4) unit quaternions.
     """
     a = _as_float(R, (3, 3), "R")
+    if a.ndim == 2:
+        return _matrix_to_quaternion_single(a)
     r00, r11, r22 = a[..., 0, 0], a[..., 1, 1], a[..., 2, 2]
     tr = r00 + r11 + r22
     cand = np.stack([tr, r00, r11, r22], axis=-1)
@@ -198,6 +200,25 @@ def matrix_to_quaternion(R: ArrayLike) -> np.ndarray:
     q = np.take_along_axis(allq, k[..., None, None], axis=-2)[..., 0, :]
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return np.where(q[..., :1] < 0.0, -q, q)
+
+
+def _matrix_to_quaternion_single(a: np.ndarray) -> np.ndarray:
+    """Shepperd's method on one 3x3 matrix with plain floats (the 1 kHz path)."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = a.tolist()
+    tr = r00 + r11 + r22
+    cand = (tr, r00, r11, r22)
+    k = cand.index(max(cand))
+    if k == 0:
+        q = (1.0 + tr, r21 - r12, r02 - r20, r10 - r01)
+    elif k == 1:
+        q = (r21 - r12, 1.0 + 2 * r00 - tr, r01 + r10, r02 + r20)
+    elif k == 2:
+        q = (r02 - r20, r01 + r10, 1.0 + 2 * r11 - tr, r12 + r21)
+    else:
+        q = (r10 - r01, r02 + r20, r12 + r21, 1.0 + 2 * r22 - tr)
+    out = np.array(q)
+    out /= np.sqrt(out @ out)
+    return -out if out[0] < 0.0 else out
 
 
 def quaternion_to_matrix(q: ArrayLike) -> np.ndarray:

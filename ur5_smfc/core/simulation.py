@@ -54,7 +54,7 @@ def initial_joint_positions(experiment: Experiment) -> np.ndarray:
     Raises:
         UnreachablePoseError: the first pose is not reached.
     """
-    pose = pose_as_transported(experiment.trajectory.sample(0.0).pose)
+    pose = pose_as_transported(experiment.trajectory.pose(0.0))
     result = experiment.ik.solve(pose, experiment.ik_seed)
     if not result.converged:
         raise UnreachablePoseError(pose, result.residual, result.iterations)
@@ -138,7 +138,7 @@ def simulate(
     t = np.array([step_time_s(k, dt) for k in range(n)])
     start = time.perf_counter()
     for k in range(n):
-        target = pose_as_transported(exp.trajectory.sample(t[k]).pose)
+        target = pose_as_transported(exp.trajectory.pose(t[k]))
         ref_step, stream_state = stream.step(stream_state, target)
         ref = ref_step.reference
         tau, law_state = exp.law.step(law_state, (state.q, state.qd), (ref.q, ref.qd, ref.qdd), dt)

@@ -64,6 +64,7 @@ parallel to ``normal``.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import MISSING, dataclass, fields
@@ -306,6 +307,10 @@ class Trajectory(Protocol):
         """The reference at time ``t_s`` [s] in [0, duration_s]."""
         ...
 
+    def pose(self, t_s: float) -> np.ndarray:
+        """The 4x4 reference pose at time ``t_s`` [s] (same as ``sample(t_s).pose``)."""
+        ...
+
     def sample_many(self, times_s: ArrayLike) -> CartesianSamples:
         """The reference at each of ``times_s`` [s] (1-D)."""
         ...
@@ -337,6 +342,15 @@ class _TrajectoryBase:
         t = self._times(times_s)
         return CartesianSamples(t, *self._evaluate(t))
 
+    def pose(self, t_s: float) -> np.ndarray:
+        """The 4x4 reference pose at ``t_s`` [s] only (the 1 kHz fast path of :meth:`sample`)."""
+        t = self._times(np.array([float(t_s)]))
+        p, _, _, R, _, _ = self._evaluate(t)
+        out = np.eye(4)
+        out[:3, :3] = R[0]
+        out[:3, 3] = p[0]
+        return out
+
     def sample(self, t_s: float) -> CartesianSample:
         """The reference at time ``t_s`` [s], within [0, duration_s]."""
         if isinstance(t_s, bool) or not isinstance(t_s, (int, float, np.integer, np.floating)):
@@ -344,8 +358,15 @@ class _TrajectoryBase:
         return self.sample_many(np.array([t_s], dtype=float))[0]
 
 
+@functools.lru_cache(maxsize=64)
+def _rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
+    R = rpy_to_matrix(np.asarray(rpy))
+    R.setflags(write=False)
+    return R
+
+
 def _fixed_rotation(rpy: Sequence[float], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    R = np.broadcast_to(rpy_to_matrix(np.asarray(rpy)), (n, 3, 3))
+    R = np.broadcast_to(_rpy_matrix(tuple(float(x) for x in rpy)), (n, 3, 3))
     zero = np.zeros((n, 3))
     return R, zero, zero
 

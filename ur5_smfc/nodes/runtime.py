@@ -22,19 +22,27 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.logging import get_logger
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.timer import Timer
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from ur5_smfc.core.errors import ConfigurationError
 
-__all__ = ["EXIT_OK", "EXIT_CONFIGURATION", "EXIT_FAILURE", "StopFlag", "StackNode", "run_node"]
+__all__ = ["EXIT_OK", "EXIT_CONFIGURATION", "EXIT_FAILURE", "StopFlag", "StackNode", "run_node", "wall_timer"]
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_CONFIGURATION = 2
 
 _SPIN_SLICE_S = 0.1
+
+
+def wall_timer(node: Node, period_s: float, callback: Callable[[], None]) -> Timer:
+    """A timer on the steady (wall) clock: it runs whatever ``use_sim_time`` says, even
+    before the first /clock message (a ROS-time timer would wait for simulated time)."""
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
 class StopFlag:

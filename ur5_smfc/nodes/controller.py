@@ -1,0 +1,181 @@
+"""smfc_controller: the joint-space control law at the control rate (SMFC, SMC or PD).
+
+Subscribes ``joint_states`` and ``joint_reference``; publishes ``effort_command``
+(sensor_msgs/JointState, effort field [N m], header.stamp = the stamp of the state it
+answers). The law is :func:`ur5_smfc.core.control.control_law_from_config` on the
+controller's nominal model (``uncertainty.*``: every element of M, C qd, G scaled by a
+factor drawn once in [1 - e, 1 + e] from a seed), one pure step per state.
+
+- lockstep: the command for state k is computed once both the state and the reference
+  stamped k are held (whichever comes last triggers it); states and references are
+  consumed in stamp order.
+- real time: each state is answered at once with the newest reference. If that reference
+  is older than ``max_reference_age_s`` (or none came yet), or the state itself is older
+  than ``max_state_age_s`` by the node clock, the controller holds safely instead:
+  tau = G_n(q) - ``hold_damping_nm_s_rad`` qd (gravity compensation with damping, no
+  tracking, adaptation frozen), and reports it.
+
+Parameters: ``law`` (smfc | smc | pd; overrides ``controller.law``), ``dt_s``, the
+``robot.*``, ``uncertainty.*`` and ``controller.*`` sections.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from ur5_smfc.core.control import control_law_from_config
+from ur5_smfc.core.errors import ConfigurationError, InvalidCommandError
+from ur5_smfc.core.experiment import dt_from_config, nominal_model_from_config, robot_from_config
+from ur5_smfc.core.model import Ur5Model
+from ur5_smfc.nodes.conversions import (
+    effort_command_message,
+    joint_reference_from_message,
+    joint_state_arrays,
+)
+from ur5_smfc.nodes.diagnostics import OK, WARN, Status, diagnostic_array
+from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
+from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, stream_qos
+from ur5_smfc.nodes.runtime import run_node, wall_timer
+
+__all__ = ["LAWS", "SmfcController", "main"]
+
+LAWS = ("smfc", "smc", "pd")
+
+
+class SmfcController(Node):
+    """The controller (module docstring)."""
+
+    def __init__(self) -> None:
+        """Declare parameters, build the nominal model and the law, subscribe."""
+        super().__init__("smfc_controller", **NODE_OPTIONS)
+        self.lockstep = bool(declare(self, "use_sim_time", False, "lockstep (true) or real time (false)"))
+        self.dt_s = dt_from_config(declare(self, "dt_s", 0.001, "control period [s]", 1e-4, 0.01))
+        config = section(self, "controller")
+        law = declare(self, "law", str(config.get("law", "smfc")), "control law: smfc, smc or pd")
+        if law not in LAWS:
+            raise ConfigurationError("law", law, "one of smfc, smc, pd")
+        if config.get("law", law) != law:
+            self.get_logger().info(f"law:={law} overrides controller.law={config['law']}: {law} with its defaults")
+            config = {}
+        config = {**config, "law": law}
+        self.max_reference_age_s = declare(
+            self, "max_reference_age_s", 0.02, "real time: older references are stale [s]", 1e-4, 10.0
+        )
+        self.max_state_age_s = declare(self, "max_state_age_s", 0.02, "real time: older states are stale [s]", 1e-4, 10.0)
+        self.hold_damping = declare(
+            self, "hold_damping_nm_s_rad", 5.0, "damping of the safe hold [N m s/rad]", 0.0, 1000.0
+        )
+        diag_period = declare(self, "diagnostics_period_s", 1.0, "wall period of /diagnostics [s]", 0.01, 60.0)
+        model = Ur5Model(robot_from_config(section(self, "robot")))
+        self.nominal = nominal_model_from_config(section(self, "uncertainty"), model)
+        self.law_name = law
+        self.law = control_law_from_config(config, self.nominal)
+        self.law_state = self.law.initial_state()
+        qos = stream_qos(self.lockstep)
+        self.pub = self.create_publisher(JointState, "effort_command", qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_state, qos)
+        self.create_subscription(JointTrajectory, "joint_reference", self._on_reference, qos)
+        wall_timer(self, diag_period, self._publish_diagnostics)
+        self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self.references: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self.latest_reference: tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+        self.counts = {"commands": 0, "holds": 0, "rejected_inputs": 0}
+        self.last_issue = ""
+        self.get_logger().info(f"{law} controller ready ({'lockstep' if self.lockstep else 'real time'})")
+
+    @property
+    def finished(self) -> bool:
+        """Serves until stopped."""
+        return False
+
+    def on_shutdown(self) -> None:
+        """Log the totals."""
+        self.get_logger().info(f"{self.counts}")
+
+    def _bad_input(self, what: str, err: Exception) -> None:
+        self.counts["rejected_inputs"] += 1
+        self.last_issue = f"{what} rejected: {err}"
+        self.get_logger().warn(self.last_issue)
+
+    def _on_state(self, msg: JointState) -> None:
+        try:
+            stamp, q, qd = joint_state_arrays(msg)
+        except InvalidCommandError as err:
+            self._bad_input("joint state", err)
+            return
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+            self._bad_input("joint state", ValueError("non-finite values"))
+            return
+        if self.lockstep:
+            self.states[stamp] = (q, qd)
+            self._answer_ready(stamp)
+            return
+        age_state = (self.get_clock().now().nanoseconds - stamp) * 1e-9
+        ref = self.latest_reference
+        if ref is None or (stamp - ref[0]) * 1e-9 > self.max_reference_age_s or age_state > self.max_state_age_s:
+            self._hold(stamp, q, qd, "no reference" if ref is None else "stale reference or state")
+            return
+        self._command(stamp, q, qd, ref[1])
+
+    def _on_reference(self, msg: JointTrajectory) -> None:
+        try:
+            stamp, q_d, qd_d, qdd_d = joint_reference_from_message(msg)
+        except InvalidCommandError as err:
+            self._bad_input("joint reference", err)
+            return
+        ref = (q_d, qd_d, qdd_d)
+        if not all(np.all(np.isfinite(x)) for x in ref):
+            self._bad_input("joint reference", ValueError("non-finite values"))
+            return
+        if self.lockstep:
+            self.references[stamp] = ref
+            self._answer_ready(stamp)
+        else:
+            self.latest_reference = (stamp, ref)
+
+    def _answer_ready(self, stamp: int) -> None:
+        if stamp in self.states and stamp in self.references:
+            q, qd = self.states.pop(stamp)
+            self._command(stamp, q, qd, self.references.pop(stamp))
+            for old in [k for k in self.references if k < stamp]:
+                del self.references[old]
+
+    def _command(self, stamp: int, q: np.ndarray, qd: np.ndarray, ref: tuple[np.ndarray, ...]) -> None:
+        tau, self.law_state = self.law.step(self.law_state, (q, qd), ref, self.dt_s)
+        self.pub.publish(effort_command_message(stamp, tau))
+        self.counts["commands"] += 1
+
+    def _hold(self, stamp: int, q: np.ndarray, qd: np.ndarray, why: str) -> None:
+        tau = self.nominal.gravity(q) - self.hold_damping * qd
+        self.pub.publish(effort_command_message(stamp, tau))
+        self.counts["holds"] += 1
+        if why != self.last_issue:
+            self.get_logger().warn(f"holding (gravity compensation with damping): {why}")
+        self.last_issue = why
+
+    def _publish_diagnostics(self) -> None:
+        level = WARN if self.counts["holds"] or self.counts["rejected_inputs"] else OK
+        values = {"law": self.law_name, **self.counts, "last_issue": self.last_issue,
+                  "pending_states": len(self.states), "pending_references": len(self.references)}
+        self.pub_diag.publish(
+            diagnostic_array(
+                self.get_clock().now().to_msg(),
+                [Status("smfc_controller: law", "smfc_controller", level, self.last_issue or "ok", values)],
+            )
+        )
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script ``smfc_controller``."""
+    return run_node(SmfcController, "smfc_controller", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

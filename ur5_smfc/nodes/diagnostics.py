@@ -1,0 +1,49 @@
+"""Building diagnostic_msgs/DiagnosticArray messages from plain values."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+__all__ = ["OK", "WARN", "ERROR", "Status", "diagnostic_array"]
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+
+
+@dataclass
+class Status:
+    """One DiagnosticStatus: ``name`` is "<node>: <aspect>", values are published as strings."""
+
+    name: str
+    hardware_id: str
+    level: bytes = OK
+    message: str = "ok"
+    values: Mapping[str, object] = field(default_factory=dict)
+
+
+def _text(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def diagnostic_array(stamp: Time, statuses: Sequence[Status]) -> DiagnosticArray:
+    """A DiagnosticArray stamped ``stamp`` holding ``statuses``."""
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    for st in statuses:
+        out = DiagnosticStatus()
+        out.name = st.name
+        out.hardware_id = st.hardware_id
+        out.level = st.level
+        out.message = st.message
+        out.values = [KeyValue(key=k, value=_text(v)) for k, v in st.values.items()]
+        msg.status.append(out)
+    return msg

@@ -1,0 +1,120 @@
+"""ekf_ik: EKF inverse kinematics as a stream, Cartesian reference in, joint reference out.
+
+Subscribes ``cartesian_reference`` (PoseStamped); for each pose, in order, runs
+:class:`~ur5_smfc.core.reference_stream.ReferenceStream` (EKF IK warm-started from the last
+solution, the last valid solution held when a pose is not reached, backward differences
+for velocity and acceleration) and publishes ``joint_reference`` (JointTrajectory, one
+point with positions, velocities, accelerations), stamped as the pose. There is no IK
+service type among the standard interfaces, so IK is served as this stream.
+
+Parameters: ``dt_s``, the ``robot.*`` and ``ik.*`` sections (``ik.seed_rad``: the first
+seed; ``ik.solver: ekf|lm``; the solver options of ``core.ik``). ``/diagnostics`` reports
+poses solved, failures (poses not reached, for which the last valid reference was held),
+iterations and solve time.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from trajectory_msgs.msg import JointTrajectory
+
+from ur5_smfc.core.errors import UnreachablePoseError
+from ur5_smfc.core.experiment import dt_from_config, ik_from_config, robot_from_config
+from ur5_smfc.core.model import Ur5Model
+from ur5_smfc.core.reference_stream import ReferenceStream
+from ur5_smfc.core.timing import DurationStats
+from ur5_smfc.nodes.conversions import joint_reference_message, pose_from_message
+from ur5_smfc.nodes.diagnostics import OK, WARN, Status, diagnostic_array
+from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
+from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, stream_qos
+from ur5_smfc.nodes.runtime import run_node, wall_timer
+
+__all__ = ["EkfIkNode", "main"]
+
+
+class EkfIkNode(Node):
+    """The IK stream (module docstring)."""
+
+    def __init__(self) -> None:
+        """Declare parameters, build the solver, subscribe."""
+        super().__init__("ekf_ik", **NODE_OPTIONS)
+        self.lockstep = bool(declare(self, "use_sim_time", False, "lockstep (true) or real time (false)"))
+        self.dt_s = dt_from_config(declare(self, "dt_s", 0.001, "control period [s]", 1e-4, 0.01))
+        diag_period = declare(self, "diagnostics_period_s", 1.0, "wall period of /diagnostics [s]", 0.01, 60.0)
+        model = Ur5Model(robot_from_config(section(self, "robot")))
+        ik, seed = ik_from_config(section(self, "ik"), model)
+        self.stream = ReferenceStream(ik, self.dt_s, seed)
+        self.state = self.stream.initial_state()
+        qos = stream_qos(self.lockstep)
+        self.pub = self.create_publisher(JointTrajectory, "joint_reference", qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.create_subscription(PoseStamped, "cartesian_reference", self._on_pose, qos)
+        wall_timer(self, diag_period, self._publish_diagnostics)
+        self.solved = 0
+        self.start_failures = 0
+        self.iterations_total = 0
+        self.iterations_max = 0
+        self.last_error = ""
+        self.solve_stats = DurationStats()
+        self.get_logger().info(f"{type(ik).__name__} ready, seed {seed.round(4).tolist()}")
+
+    @property
+    def finished(self) -> bool:
+        """Serves until stopped."""
+        return False
+
+    def on_shutdown(self) -> None:
+        """Log the totals."""
+        self.get_logger().info(f"solved {self.solved} poses, {self.state.failures} held after failures")
+
+    def _on_pose(self, msg: PoseStamped) -> None:
+        stamp_ns, pose = pose_from_message(msg)
+        t0 = time.perf_counter()
+        try:
+            step, self.state = self.stream.step(self.state, pose)
+        except UnreachablePoseError as err:
+            self.start_failures += 1
+            self.last_error = str(err)
+            self.get_logger().error(f"first pose not reached, nothing to hold: {err}")
+            return
+        self.solve_stats.add(time.perf_counter() - t0)
+        self.solved += 1
+        self.iterations_total += step.ik.iterations
+        self.iterations_max = max(self.iterations_max, step.ik.iterations)
+        if step.held:
+            self.last_error = f"pose at {stamp_ns * 1e-9:.3f} s not reached (residual {step.ik.residual:.2e})"
+            if self.state.consecutive_failures == 1:
+                self.get_logger().warn(f"{self.last_error}: holding the last valid reference")
+        ref = step.reference
+        self.pub.publish(joint_reference_message(stamp_ns, ref.q, ref.qd, ref.qdd))
+
+    def _publish_diagnostics(self) -> None:
+        failures = self.state.failures + self.start_failures
+        values = {
+            "poses_solved": self.solved,
+            "failures": failures,
+            "consecutive_failures": self.state.consecutive_failures,
+            "iterations_mean": self.iterations_total / self.solved if self.solved else 0.0,
+            "iterations_max": self.iterations_max,
+            "last_error": self.last_error,
+            **{f"solve_{k}": v for k, v in self.solve_stats.summary_us().items()},
+        }
+        level = WARN if self.state.consecutive_failures or self.start_failures else OK
+        message = "holding last valid reference" if self.state.consecutive_failures else "ok"
+        self.pub_diag.publish(
+            diagnostic_array(self.get_clock().now().to_msg(), [Status("ekf_ik: solver", "ekf_ik", level, message, values)])
+        )
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script ``ekf_ik``."""
+    return run_node(EkfIkNode, "ekf_ik", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,366 @@
+"""ur5_hardware: the simulated UR5 arm as a ROS 2 "hardware" node.
+
+Publishes ``joint_states`` (position, velocity, and as effort the torque applied over the
+last period), ``tcp_pose`` (FK of the measured joints), ``/clock`` in lockstep and
+``/diagnostics``; takes torque commands on ``effort_command`` (sensor_msgs/JointState,
+effort field, stamped with the state they answer) or, ros2_control style, on
+``forward_effort_controller/commands`` (std_msgs/Float64MultiArray, six efforts in joint
+order). Services ``~/start``, ``~/stop``, ``~/reset`` (std_srvs/Trigger).
+
+Time modes (``use_sim_time``):
+
+- **lockstep** (``use_sim_time: true``): this node owns time. For step k it publishes
+  ``/clock`` = k dt and the state stamped k dt, waits for the command stamped k dt, then
+  integrates one period and publishes step k+1. A command that does not come within
+  ``lockstep_wait_s`` of wall time, or is rejected, is replaced by the last valid one
+  (zero-order hold) and counted.
+- **real time** (``use_sim_time: false``): a wall-clock timer of period ``dt_s`` integrates
+  with the newest valid command (zero-order hold), counting commands that answer an older
+  state (late) and periods with no new command (missing), with period and latency
+  statistics on ``/diagnostics``.
+
+Safety, as on the real controller: a command with NaN/inf, the wrong length or unknown
+joint names is rejected (counted, never applied); torques are clipped to the limits (150,
+150, 150, 28, 28, 28 N m); with no valid command for ``command_timeout_s`` (0.04 s as the
+UR driver's robot_receive_timeout, measured in the node's time) or a joint faster than its
+speed limit, the arm goes to a protective stop: brakes on (zero velocity, held), reported
+on ``/diagnostics``, left only through ``~/reset``. Joint position limits are hard stops.
+Time starts on ``~/start`` (or at once with ``autostart``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from ur5_smfc.core.errors import ConfigurationError, InvalidCommandError
+from ur5_smfc.core.experiment import dt_from_config, plant_from_config, robot_from_config
+from ur5_smfc.core.ik import Q_HOME_RAD
+from ur5_smfc.core.model import Ur5Model
+from ur5_smfc.core.plant import PlantState, validate_torque
+from ur5_smfc.core.robot import JOINT_NAMES, N_JOINTS
+from ur5_smfc.core.timing import DurationStats
+from ur5_smfc.nodes.conversions import (
+    effort_from_message,
+    joint_state_message,
+    ns_to_stamp,
+    pose_message,
+)
+from ur5_smfc.nodes.diagnostics import ERROR, OK, WARN, Status, diagnostic_array
+from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
+from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, LOCKSTEP_QOS, TCP_POSE_QOS, stream_qos
+from ur5_smfc.nodes.runtime import run_node, wall_timer
+
+__all__ = ["Ur5Hardware", "main"]
+
+
+class Ur5Hardware(Node):
+    """The simulated arm (module docstring)."""
+
+    def __init__(self) -> None:
+        """Declare parameters, build the plant, create publishers, subscriptions, services."""
+        super().__init__("ur5_hardware", **NODE_OPTIONS)
+        self.lockstep = bool(declare(self, "use_sim_time", False, "lockstep (true) or real time (false)"))
+        self.dt_s = dt_from_config(declare(self, "dt_s", 0.001, "control period [s]", 1e-4, 0.01))
+        self.dt_ns = int(round(self.dt_s * 1e9))
+        q0 = declare(self, "initial_positions", Q_HOME_RAD.tolist(), "joint positions at start [rad]")
+        self.max_steps = declare(self, "max_steps", 0, "steps after which time stops (0: never)", 0, 10**9)
+        self.command_timeout_s = declare(
+            self, "command_timeout_s", 0.04, "no valid command for this long: protective stop [s]", 1e-3, 10.0
+        )
+        self.lockstep_wait_s = declare(
+            self, "lockstep_wait_s", 2.0, "lockstep: wall time to wait for a command before holding [s]", 1e-3, 60.0
+        )
+        self.autostart = declare(
+            self, "autostart", True, "start time once a controller is connected, without waiting for ~/start"
+        )
+        self.publish_tcp = declare(self, "publish_tcp_pose", True, "publish tcp_pose (FK of measured joints)")
+        diag_period = declare(self, "diagnostics_period_s", 1.0, "wall period of /diagnostics [s]", 0.01, 60.0)
+        self.model = Ur5Model(robot_from_config(section(self, "robot")))
+        self.plant = plant_from_config(section(self, "plant"), self.model, self.dt_s)
+        self.limits = self.model.params.limits
+        try:
+            self.state = PlantState.at_rest(np.array(q0, dtype=float))
+        except ValueError as exc:
+            raise ConfigurationError("initial_positions", q0, "6 finite joint angles [rad]") from exc
+
+        qos = stream_qos(self.lockstep)
+        self.pub_state = self.create_publisher(JointState, "joint_states", qos)
+        self.pub_tcp = self.create_publisher(PoseStamped, "tcp_pose", TCP_POSE_QOS)
+        self.pub_clock = self.create_publisher(Clock, "/clock", LOCKSTEP_QOS) if self.lockstep else None
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        self.create_subscription(JointState, "effort_command", self._on_effort_command, qos)
+        self.create_subscription(Float64MultiArray, "forward_effort_controller/commands", self._on_forward_command, qos)
+        self.create_service(Trigger, "~/start", self._srv_start)
+        self.create_service(Trigger, "~/stop", self._srv_stop)
+        self.create_service(Trigger, "~/reset", self._srv_reset)
+        wall_timer(self, diag_period, self._publish_diagnostics)
+
+        self.k = 0
+        self.running = False
+        self.done = False
+        self.protective_stop = ""
+        self.applied = np.zeros(N_JOINTS)
+        self.last_valid_command = np.zeros(N_JOINTS)
+        self.time_without_command_s = 0.0
+        self.pending: tuple[int, np.ndarray] | None = None
+        self.counts = {
+            "steps": 0, "commands": 0, "rejected_commands": 0, "stale_commands": 0, "late_commands": 0,
+            "missing_commands": 0, "held_steps": 0, "saturated_steps": 0, "position_limit_hits": 0,
+        }
+        self.last_rejection = ""
+        self.period_stats = DurationStats()
+        self.latency_stats = DurationStats()
+        self.step_stats = DurationStats()
+        self._published_at = 0.0
+        self._last_tick = 0.0
+        self._rt_timer = None
+        self._autostart_timer = wall_timer(self, 0.2, self._autostart_once) if self.autostart else None
+        if self.lockstep:
+            wall_timer(self, min(0.05, self.lockstep_wait_s / 4), self._check_lockstep_wait)
+        self.get_logger().info(
+            f"{'lockstep' if self.lockstep else 'real-time'} hardware ready: dt {self.dt_s} s, "
+            f"robot {self.model.params.name}, friction {self.plant.params.friction.model}"
+        )
+
+    # -- life cycle ----------------------------------------------------------------------
+    @property
+    def finished(self) -> bool:
+        """Never ends by itself: after ``max_steps`` time stops and the node keeps serving."""
+        return False
+
+    def on_shutdown(self) -> None:
+        """Log the final counts."""
+        self.get_logger().info(f"stopped at step {self.k}: {self.counts}")
+
+    def _autostart_once(self) -> None:
+        """Start once a controller is connected: a joint_states reader and an effort writer."""
+        if self.running or self.done:
+            if self._autostart_timer is not None:
+                self._autostart_timer.cancel()
+            return
+        connected = self.pub_state.get_subscription_count() > 0 and (
+            self.count_publishers("effort_command") + self.count_publishers("forward_effort_controller/commands") > 0
+        )
+        if connected:
+            if self._autostart_timer is not None:
+                self._autostart_timer.cancel()
+            self._start()
+
+    def _start(self) -> None:
+        self.running = True
+        if self.lockstep:
+            self._publish_state()
+        else:
+            self._last_tick = time.perf_counter()
+            self._publish_state()
+            self._rt_timer = wall_timer(self, self.dt_s, self._realtime_tick)
+
+    # -- state out -----------------------------------------------------------------------
+    def _stamp_ns(self) -> int:
+        if self.lockstep:
+            return self.k * self.dt_ns
+        return self.get_clock().now().nanoseconds
+
+    def _publish_state(self) -> None:
+        stamp_ns = self._stamp_ns()
+        self.current_stamp_ns = stamp_ns
+        if self.pub_clock is not None:
+            self.pub_clock.publish(Clock(clock=ns_to_stamp(stamp_ns)))
+        self.pub_state.publish(joint_state_message(stamp_ns, self.state.q, self.state.qd, self.applied))
+        if self.publish_tcp:
+            self.pub_tcp.publish(pose_message(stamp_ns, self.model.forward_kinematics(self.state.q)))
+        self._published_at = time.perf_counter()
+
+    # -- commands in -----------------------------------------------------------------------
+    def _reject(self, reason: str) -> None:
+        self.counts["rejected_commands"] += 1
+        if reason != self.last_rejection:
+            self.get_logger().warn(f"effort command rejected: {reason}")
+        self.last_rejection = reason
+
+    def _on_effort_command(self, msg: JointState) -> None:
+        try:
+            stamp_ns, tau = effort_from_message(msg, JOINT_NAMES)
+            tau = validate_torque(tau)
+        except InvalidCommandError as err:
+            self._reject(str(err))
+            return
+        self._accept(stamp_ns, tau)
+
+    def _on_forward_command(self, msg: Float64MultiArray) -> None:
+        try:
+            tau = validate_torque(np.asarray(msg.data, dtype=float))
+        except InvalidCommandError as err:
+            self._reject(str(err))
+            return
+        # An unstamped ros2_control command answers the newest state.
+        self._accept(getattr(self, "current_stamp_ns", 0), tau)
+
+    def _accept(self, stamp_ns: int, tau: np.ndarray) -> None:
+        self.counts["commands"] += 1
+        if not self.running:
+            return
+        current = getattr(self, "current_stamp_ns", -1)
+        if stamp_ns != current:
+            if stamp_ns < current:
+                self.counts["stale_commands"] += 1
+                if not self.lockstep:
+                    self.pending = (stamp_ns, tau)  # late, but newer than nothing: ZOH uses it
+            return
+        self.latency_stats.add(time.perf_counter() - self._published_at)
+        self.pending = (stamp_ns, tau)
+        if self.lockstep:
+            self._lockstep_advance()
+
+    # -- stepping --------------------------------------------------------------------------
+    def _integrate(self, tau: np.ndarray | None) -> None:
+        """One period with ``tau`` (None: hold the last valid command), watchdog and limits."""
+        if tau is None:
+            self.counts["held_steps"] += 1
+            self.time_without_command_s += self.dt_s
+            tau = self.last_valid_command
+        else:
+            self.last_valid_command = tau
+            self.time_without_command_s = 0.0
+        if not self.protective_stop and self.time_without_command_s >= self.command_timeout_s - 1e-12:
+            self._enter_protective_stop(f"no valid command for {self.time_without_command_s:.3f} s")
+        t0 = time.perf_counter()
+        if self.protective_stop:
+            self.applied = np.zeros(N_JOINTS)
+            self.state = PlantState(q=self.state.q, qd=np.zeros(N_JOINTS), t_s=self.state.t_s + self.dt_s)
+        else:
+            result = self.plant.step(self.state, tau)
+            self.applied = result.applied_torque_nm
+            if np.any(result.saturated):
+                self.counts["saturated_steps"] += 1
+            self.state = self._apply_limits(result.state)
+        self.step_stats.add(time.perf_counter() - t0)
+        self.k += 1
+        self.counts["steps"] += 1
+
+    def _apply_limits(self, state: PlantState) -> PlantState:
+        q, qd = np.array(state.q), np.array(state.qd)
+        low, high = self.limits.position_lower_rad, self.limits.position_upper_rad
+        hit = (q < low) | (q > high)
+        if np.any(hit):
+            self.counts["position_limit_hits"] += 1
+            q = np.clip(q, low, high)
+            qd[hit] = 0.0
+            self.get_logger().warn(f"joint position limit reached at joints {np.flatnonzero(hit).tolist()}: hard stop")
+        fast = np.abs(qd) > self.limits.speed_rad_s
+        if np.any(fast):
+            self._enter_protective_stop(f"joint speed limit exceeded at joints {np.flatnonzero(fast).tolist()}")
+            qd = np.zeros(N_JOINTS)
+        return PlantState(q=q, qd=qd, t_s=state.t_s)
+
+    def _enter_protective_stop(self, reason: str) -> None:
+        self.protective_stop = reason
+        self.get_logger().error(f"protective stop: {reason}")
+        self._publish_diagnostics()
+
+    def _lockstep_advance(self) -> None:
+        pending, self.pending = self.pending, None
+        self._integrate(None if pending is None else pending[1])
+        self._after_step()
+
+    def _check_lockstep_wait(self) -> None:
+        if not self.running or time.perf_counter() - self._published_at < self.lockstep_wait_s:
+            return
+        self.counts["missing_commands"] += 1
+        self._integrate(None)
+        self._after_step()
+
+    def _after_step(self) -> None:
+        if self.max_steps and self.k >= self.max_steps:
+            self.running = False
+            self.done = True
+            self.get_logger().info(f"reached max_steps = {self.max_steps}: time stops")
+            self._publish_diagnostics()
+            return
+        self._publish_state()
+
+    def _realtime_tick(self) -> None:
+        now = time.perf_counter()
+        self.period_stats.add(now - self._last_tick)
+        self._last_tick = now
+        pending, self.pending = self.pending, None
+        if pending is None:
+            self.counts["missing_commands"] += 1
+            self._integrate(None)
+        else:
+            if pending[0] != getattr(self, "current_stamp_ns", -1):
+                self.counts["late_commands"] += 1
+            self._integrate(pending[1])
+        self._after_step()
+
+    # -- services --------------------------------------------------------------------------
+    def _srv_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        del request
+        if self.running or self.done:
+            response.success, response.message = False, "already started"
+        else:
+            self._start()
+            response.success, response.message = True, "time started"
+        return response
+
+    def _srv_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        del request
+        self._enter_protective_stop("stop requested on ~/stop")
+        response.success, response.message = True, "protective stop"
+        return response
+
+    def _srv_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        del request
+        was = self.protective_stop
+        self.protective_stop = ""
+        self.time_without_command_s = 0.0
+        response.success = True
+        response.message = f"reset from protective stop ({was})" if was else "nothing to reset"
+        self.get_logger().info(response.message)
+        return response
+
+    # -- diagnostics -----------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        level = ERROR if self.protective_stop else (WARN if self.counts["rejected_commands"] else OK)
+        timing = {**{f"period_{k}": v for k, v in self.period_stats.summary_us().items()}}
+        timing.update({f"latency_{k}": v for k, v in self.latency_stats.summary_us().items()})
+        timing.update({f"plant_step_{k}": v for k, v in self.step_stats.summary_us().items()})
+        msg = diagnostic_array(
+            self.get_clock().now().to_msg(),
+            [
+                Status(
+                    "ur5_hardware: state",
+                    "ur5_sim",
+                    level,
+                    self.protective_stop or ("running" if self.running else ("finished" if self.done else "waiting")),
+                    {
+                        "step": self.k,
+                        "mode": "lockstep" if self.lockstep else "realtime",
+                        "protective_stop": bool(self.protective_stop),
+                        "last_rejection": self.last_rejection,
+                        **self.counts,
+                    },
+                ),
+                Status("ur5_hardware: timing", "ur5_sim", OK, "statistics in microseconds", timing),
+            ],
+        )
+        self.pub_diag.publish(msg)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script ``ur5_hardware``."""
+    return run_node(Ur5Hardware, "ur5_hardware", args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
