@@ -105,7 +105,12 @@ def test_analytic_measurement_jacobian_identities_match_finite_differences(
     [(1e-3, 0.0, True, 1), (1e-3, 0.0, False, 3), (1e-2, 1e-2, False, 3), (1e-4, 0.0, True, 3)],
 )
 def test_update_equals_textbook_eq9_with_12x12_inverse(
-    paper_model: Ur5Model, random_targets: tuple[np.ndarray, np.ndarray], r: float, q_noise: float, reset: bool, updates: int
+    paper_model: Ur5Model,
+    random_targets: tuple[np.ndarray, np.ndarray],
+    r: float,
+    q_noise: float,
+    reset: bool,
+    updates: int,
 ) -> None:
     """The information-form update is eq. (9) exactly (matrix inversion lemma), P included."""
     q_true, poses = random_targets
@@ -139,7 +144,8 @@ def test_residual_and_errors_are_those_of_the_returned_solution(
     for q, target in zip(q_true[:10], poses[:10]):
         result = ik.solve(target, q + 0.2)
         assert isinstance(result, IkResult)
-        assert math.isclose(result.residual, math.sqrt(_cost(paper_model, target, result.q)), rel_tol=1e-9, abs_tol=1e-15)
+        expected = math.sqrt(_cost(paper_model, target, result.q))
+        assert math.isclose(result.residual, expected, rel_tol=1e-9, abs_tol=1e-15)
         pe, oe = pose_error(target, paper_model.forward_kinematics(result.q))
         assert math.isclose(result.position_error_m, pe, rel_tol=1e-9, abs_tol=1e-15)
         assert math.isclose(result.orientation_error_rad, oe, rel_tol=1e-6, abs_tol=1e-12)
@@ -321,6 +327,14 @@ def test_restarts_on_an_unreachable_pose_stop_at_the_cap(paper_model: Ur5Model) 
     start = paper_trajectory_2(1.0).sample(0.0).pose
     result = EkfIk(paper_model, max_restarts=1000).solve(start, Q_HOME_RAD)
     assert not result.converged and result.iterations <= 200 and result.restarts > 0
+
+
+def test_an_expired_time_budget_ends_the_solve(paper_model: Ur5Model) -> None:
+    start = paper_trajectory_2(1.0).sample(0.0).pose
+    result = EkfIk(paper_model, max_restarts=1000, time_budget_s=1e-12).solve(start, Q_HOME_RAD)
+    assert not result.converged and result.iterations == 0 and result.restarts == 0
+    reachable = paper_model.forward_kinematics(np.array([0.3, -1.2, 1.1, -1.4, 0.6, 0.2]))
+    assert EkfIk(paper_model, max_restarts=10, time_budget_s=10.0).solve(reachable, Q_HOME_RAD).converged
 
 
 # -- malformed inputs ------------------------------------------------------------------------

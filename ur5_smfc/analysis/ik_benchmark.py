@@ -151,7 +151,11 @@ def tracking_figures(
     step = np.abs(np.diff(q_all, axis=0)).max(axis=1)
     return {
         "steps": len(poses) - 1,
-        "first_solve": {"converged": bool(first.converged), "iterations": int(first.iterations), "q_rad": first.q.tolist()},
+        "first_solve": {
+            "converged": bool(first.converged),
+            "iterations": int(first.iterations),
+            "q_rad": first.q.tolist(),
+        },
         "all_converged": bool(all(converged)),
         "max_position_error_m": float(true_err[:, 0].max()),
         "max_orientation_error_rad": float(true_err[:, 1].max()),
@@ -284,7 +288,7 @@ def _pinocchio_call_us(model: Ur5Model, n: int = 20000) -> float:
     for _ in range(5):
         t0 = time.perf_counter()
         for _ in range(n // 5):
-            pin.computeFrameJacobian(model.model, data, q, model.flange_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            pin.computeFrameJacobian(model.model, data, q, model.flange_frame_id, pin.LOCAL_WORLD_ALIGNED)
         best.append((time.perf_counter() - t0) / (n // 5) * 1e6)
     return float(np.median(best))
 
@@ -341,7 +345,8 @@ def run_ik_benchmark(
     }
     for solver_name, cls in (("ekf", EkfIk), ("levenberg_marquardt", LevenbergMarquardtIk)):
         cold[solver_name] = {
-            name: _timed(lambda o=opts: cold_solve_figures(cls(paper, **o), paper, poses)) for name, opts in configs.items()
+            name: _timed(lambda o=opts: cold_solve_figures(cls(paper, **o), paper, poses))
+            for name, opts in configs.items()
         }
     out["cold_solves"] = cold
 
@@ -403,4 +408,62 @@ def run_ik_benchmark(
                 lambda: recorded_movement_figures(LevenbergMarquardtIk(cb3), cb3, recorded_data_dir)
             ),
         }
+    out["summary"] = _summary(out)
     return out
+
+
+def _summary(out: dict[str, Any]) -> dict[str, Any]:
+    """The headline figures, one line per claim, EKF beside LM."""
+    cold = out["cold_solves"]
+
+    def cold_line(figures: dict[str, Any]) -> str:
+        return (
+            f"{100 * figures['solved_fraction']:.1f} % solved, iterations median {figures['iterations']['median']:.0f} "
+            f"p99 {figures['iterations']['p99']:.0f}, time median {figures['time_ms']['median']:.3f} ms "
+            f"p99 {figures['time_ms']['p99']:.3f} ms"
+        )
+
+    summary: dict[str, Any] = {
+        "cold_solves": {
+            solver: {name: cold_line(fig) for name, fig in cold[solver].items()}
+            for solver in ("ekf", "levenberg_marquardt")
+        },
+        "tracking": {
+            solver: (
+                f"all converged to 1e-10: {fig['all_converged']}, max errors {fig['max_position_error_m']:.1e} m "
+                f"{fig['max_orientation_error_rad']:.1e} rad, mean iterations {fig['iterations']['mean']:.2f}, "
+                f"median {fig['time_per_step_us']['median']:.1f} us per step (p99 {fig['time_per_step_us']['p99']:.1f})"
+            )
+            for solver, fig in out["tracking"].items()
+            if isinstance(fig, dict)
+        },
+        "covariance_resetting": {
+            name: f"{100 * fig['solved_fraction']:.1f} % solved, median iterations {fig['iterations']['median']:.0f}"
+            for name, fig in out["covariance_resetting"].items()
+            if isinstance(fig, dict)
+        },
+        "printed_trajectory_2": (
+            f"start converged: {out['printed_trajectory_2']['converged']}, residual "
+            f"{out['printed_trajectory_2']['residual']:.3f}; strict: {out['printed_trajectory_2']['strict_mode']}; "
+            f"feasibility: {out['printed_trajectory_2']['feasibility']['reason']}"
+        ),
+    }
+    if "recorded" in out:
+        summary["recorded"] = {
+            solver: {
+                name: (
+                    f"reached to 1e-9: {m['samples'] - m['unreached']}/{m['samples']} (unreached all near singular: "
+                    f"{m['unreached_all_near_singular']}, max residual {m['unreached_max_position_error_m']:.1e} m); "
+                    f"sigma_min >= 0.01: {m['regular_samples']} samples, max deviation from q_actual "
+                    f"{m['regular_max_deviation_rad']:.1e} rad; near singular: {m['near_singular_samples']} samples, "
+                    f"drift median {m['near_singular_deviation_rad'].get('median', 0.0):.1e} max "
+                    f"{m['near_singular_deviation_rad'].get('max', 0.0):.1e} rad; max step {m['max_step_rad']:.4f} rad "
+                    f"(arm's {m['max_recorded_step_rad']:.4f})"
+                )
+                for name, m in figures.items()
+                if isinstance(m, dict)
+            }
+            for solver, figures in out["recorded"].items()
+            if isinstance(figures, dict)
+        }
+    return summary

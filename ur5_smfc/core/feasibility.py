@@ -190,7 +190,8 @@ def check_trajectory(
     """
     if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and dt_s > 0):
         raise ConfigurationError("dt_s", dt_s, "a finite period > 0 [s]")
-    if not (isinstance(singular_value_min, (int, float)) and math.isfinite(singular_value_min) and singular_value_min >= 0):
+    sv_ok = isinstance(singular_value_min, (int, float)) and math.isfinite(singular_value_min)
+    if not (sv_ok and singular_value_min >= 0):
         raise ConfigurationError("singular_value_min", singular_value_min, "a finite number >= 0")
     limits = np.broadcast_to(
         np.asarray(model.params.limits.speed_rad_s if speed_limit is None else speed_limit, dtype=float), (N_JOINTS,)

@@ -362,8 +362,8 @@ class _SolverBase:
         self._llt = eigenpy.LLT(np.eye(N_JOINTS))
 
     # -- inputs ---------------------------------------------------------------------------
-    def _target(self, target_pose: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """(R_d, p_d) of a validated rigid target pose (checks in plain floats: this runs at 1 kHz)."""
+    def _target(self, target_pose: ArrayLike) -> tuple[np.ndarray, tuple[float, float, float]]:
+        """(R_d, p_d [m]) of a validated rigid target pose (checks in plain floats: this runs at 1 kHz)."""
         try:
             T = np.asarray(target_pose, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -374,7 +374,7 @@ class _SolverBase:
         if not math.isfinite(sum(values)):  # any NaN or infinity makes the sum non-finite
             raise InvalidIkInputError("target_pose", "contains NaN or infinite entries")
         tol = self.options.rigid_tolerance
-        r00, r01, r02, _, r10, r11, r12, _, r20, r21, r22, _, b0, b1, b2, b3 = values
+        r00, r01, r02, px, r10, r11, r12, py, r20, r21, r22, pz, b0, b1, b2, b3 = values
         if abs(b0) > tol or abs(b1) > tol or abs(b2) > tol or abs(b3 - 1.0) > tol:
             raise InvalidIkInputError("target_pose", f"bottom row must be (0, 0, 0, 1), got {(b0, b1, b2, b3)}")
         # Entries of R^T R - I (columns' norms and mutual dot products) and det R.
@@ -393,7 +393,7 @@ class _SolverBase:
                 f"rotation part is not a rotation (max |R^T R - I| = {dev:.3e}, det = {det:.6f}; "
                 f"tolerance {tol:g})",
             )
-        return T[:3, :3].copy(), T[:3, 3].copy()
+        return T[:3, :3].copy(), (px, py, pz)
 
     @staticmethod
     def _seed(q_seed: ArrayLike) -> np.ndarray:
@@ -408,7 +408,9 @@ class _SolverBase:
         return q
 
     # -- shared pieces --------------------------------------------------------------------
-    def _evaluate(self, q: np.ndarray, Rd: np.ndarray, pd: tuple[float, float, float]) -> tuple[np.ndarray, tuple[float, ...]]:
+    def _evaluate(
+        self, q: np.ndarray, Rd: np.ndarray, pd: tuple[float, float, float]
+    ) -> tuple[np.ndarray, tuple[float, ...]]:
         """One Pinocchio kinematics pass at q: the geometric Jacobian and the residual terms.
 
         Returns ``(J, (ex, ey, ez, gx, gy, gz, |p_d - p|^2, angle))`` in plain floats, with
@@ -466,8 +468,7 @@ class _SolverBase:
             InvalidIkInputError: malformed pose (shape, non-finite, non-rigid) or seed.
             UnreachablePoseError: with ``strict=True``, for a pose not reached.
         """
-        Rd, p_target = self._target(target_pose)
-        pd = tuple(p_target.tolist())
+        Rd, pd = self._target(target_pose)
         seed = self._seed(q_seed)
         opt = self.options
         deadline = None if opt.time_budget_s is None else time.perf_counter() + opt.time_budget_s
