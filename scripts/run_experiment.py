@@ -1,0 +1,77 @@
+#!/usr/bin/env python3
+"""Run an experiment through every node of the stack, each its own process, recorded.
+
+Starts ur5_hardware, trajectory_publisher, ekf_ik, smfc_controller and bag_recorder from
+their installed executables in a ROS domain of the run's own (loopback discovery only),
+runs the experiment in lockstep or real time, stops them cleanly and writes DIR/bag (a
+rosbag2 MCAP directory), DIR/summary.json (E_p, E_o, steps, timing, memory), DIR/params.yaml
+and DIR/logs/. Prints the results. Exit status: 0 on success, 2 for a bad configuration or
+an infeasible trajectory (nothing started), 1 when the run failed (the bag is kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ur5_smfc.core.errors import ConfigurationError, InfeasibleTrajectoryError, UnreachablePoseError
+from ur5_smfc.experiment_file import load_experiment
+from ur5_smfc.launch.experiment_run import RunError, RunOptions, run_experiment
+from ur5_smfc.progress import ProgressBar
+
+
+def _print_results(summary: dict) -> None:
+    m = summary.get("metrics") or {}
+    tracking = m.get("tracking") or {}
+    print(f"experiment {summary['experiment']}: law {summary['law']}, {summary['mode']}")
+    print(f"  steps recorded        {m.get('steps', {}).get('samples')} of {summary['steps_planned']}")
+    if summary.get("E_p") is not None:
+        print(f"  E_p (eq. 48)          {summary['E_p']:.4e} m   (max {tracking.get('position_error_max_m', float('nan')):.3e} m)")
+        print(f"  E_o (eq. 49)          {summary['E_o']:.4e}     (max rotation {tracking.get('rotation_angle_max_rad', float('nan')):.3e} rad)")
+    print(f"  wall time             {summary.get('wall_time_s', float('nan')):.2f} s"
+          f"  ({summary.get('real_time_factor', float('nan')):.2f} x real time)")
+    rss = summary.get("peak_rss_mb") or {}
+    print("  peak RSS [MB]         " + ", ".join(f"{k} {v:.0f}" for k, v in rss.items() if v is not None))
+    if summary["mode"] == "realtime":
+        hw = summary.get("hardware_final", {})
+        print(f"  late / missing cmds   {hw.get('late_commands')} / {hw.get('missing_commands')}")
+        print(f"  baseline sleep loop   {summary.get('baseline_sleep_loop')}")
+    print(f"  bag                   {summary['bag']}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse arguments, run, print; see the module docstring."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", type=Path, required=True, help="experiment file (config/experiments/*.yaml)")
+    parser.add_argument("--out", type=Path, required=True, help="output directory (must not hold a bag yet)")
+    parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep", help="time mode")
+    parser.add_argument("--law", choices=("smfc", "smc", "pd"), default=None, help="override the control law")
+    parser.add_argument("--prefix", type=Path, default=None, help="ament install prefix with lib/ur5_smfc/<node>")
+    args = parser.parse_args(argv)
+    try:
+        config = load_experiment(args.config)
+        options = RunOptions(mode=args.mode, law=args.law, prefix=args.prefix)
+    except ConfigurationError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    bar = ProgressBar(f"{config.name} ({args.mode})", config.duration_s, "s simulated")
+    try:
+        summary = run_experiment(config, args.out, options, progress=lambda v, total, note: bar.update(v, note))
+    except (ConfigurationError, InfeasibleTrajectoryError, UnreachablePoseError) as err:
+        bar.close()
+        print(f"error: {err} (nothing was started)", file=sys.stderr)
+        return 2
+    except RunError as err:
+        bar.close()
+        print(f"run failed: {err}\nsee {args.out / 'summary.json'} and {args.out / 'logs'}", file=sys.stderr)
+        return 1
+    bar.close()
+    _print_results(summary)
+    print(f"summary: {args.out / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,327 @@
+"""Running one experiment through the five node processes, launch-file free.
+
+:func:`run_experiment` does what a launch file plus ``ros2 bag record`` would:
+
+1. validates the experiment and checks the trajectory's feasibility (IK along the whole
+   path, singularity margin, joint speeds) before anything starts: an infeasible
+   reference is refused with the reason; q_d(0) becomes the arm's initial position;
+2. writes one ROS parameter file for every node (``DIR/params.yaml``, ``/**`` for the
+   shared settings, a section per node) from the experiment's sections;
+3. reserves a ROS domain of the run's own, starts ``bag_recorder``, ``ur5_hardware``,
+   ``smfc_controller``, ``ekf_ik`` and ``trajectory_publisher``, each its own process
+   started from its installed executable with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``;
+4. waits (with deadlines) until every node is discovered and every topic connected, lets
+   discovery settle, then starts time with ``/ur5_hardware/start``;
+5. shows progress from ``/clock`` (lockstep) or the wall clock, watching every process: a
+   node that dies ends the run with its name and exit status, the others stopped, the bag
+   kept;
+6. when the hardware reports the last step, stops the nodes (SIGINT, then SIGTERM and
+   SIGKILL after deadlines, by PID), the recorder last so that it drains, and checks
+   their exit codes;
+7. computes ``summary.json`` from the bag (:func:`ur5_smfc.analysis.bag_analysis.
+   metrics_from_bag`, the same function ``analyze_bag.py`` uses) plus the run's timing,
+   the peak memory of every node and, in real time, a bare 1 kHz sleep loop measured
+   alongside as the baseline for late and missing periods.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ur5_smfc.core.errors import ConfigurationError, Ur5SmfcError
+from ur5_smfc.core.experiment import ExperimentConfig, build_experiment
+from ur5_smfc.core.feasibility import check_trajectory
+from ur5_smfc.core.simulation import initial_joint_positions
+from ur5_smfc.launch.environment import DomainLease, acquire_domain
+from ur5_smfc.launch.process import NodeProcess, write_params_file
+from ur5_smfc.launch.readiness import ReadinessProbe
+
+__all__ = ["NODES", "RunError", "RunOptions", "node_parameters", "run_experiment"]
+
+#: (executable, node name), in start order; stopped in reverse, the recorder last.
+NODES: tuple[tuple[str, str], ...] = (
+    ("bag_recorder", "bag_recorder"),
+    ("ur5_hardware", "ur5_hardware"),
+    ("smfc_controller", "smfc_controller"),
+    ("ekf_ik", "ekf_ik"),
+    ("trajectory_publisher", "trajectory_publisher"),
+)
+
+ProgressCallback = Callable[[float, float, str], None]
+
+
+class RunError(Ur5SmfcError):
+    """The run could not complete (a node died, a deadline passed); names what failed."""
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run an experiment.
+
+    Attributes:
+        mode: ``lockstep`` or ``realtime``.
+        law: control law overriding the experiment's (None: keep it).
+        prefix: ament install prefix holding ``lib/ur5_smfc/<node>`` (None: the venv's bin).
+        ready_timeout_s: deadline for discovery and connection [s].
+        settle_s: wait after the graph is connected, for endpoint matching [s].
+        run_timeout_factor: the run may take this many times the simulated duration, plus
+            ``run_timeout_extra_s``, before it is declared stuck.
+        run_timeout_extra_s: see above [s].
+        stop_timeout_s: per-signal deadline when stopping a node [s].
+        diagnostics_period_s: wall period of the nodes' /diagnostics [s].
+    """
+
+    mode: str = "lockstep"
+    law: str | None = None
+    prefix: Path | None = None
+    ready_timeout_s: float = 30.0
+    settle_s: float = 0.5
+    run_timeout_factor: float = 20.0
+    run_timeout_extra_s: float = 60.0
+    stop_timeout_s: float = 10.0
+    diagnostics_period_s: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("lockstep", "realtime"):
+            raise ConfigurationError("mode", self.mode, "'lockstep' or 'realtime'")
+        if self.law is not None and self.law not in ("smfc", "smc", "pd"):
+            raise ConfigurationError("law", self.law, "'smfc', 'smc' or 'pd'")
+
+
+def _ros_value(value: Any) -> Any:
+    """A value a ROS 2 parameter file accepts: homogeneous arrays (floats if any float)."""
+    if isinstance(value, Mapping):
+        return {str(k): _ros_value(v) for k, v in value.items() if v is not None}
+    if isinstance(value, (list, tuple)):
+        items = [_ros_value(v) for v in value]
+        if any(isinstance(v, float) for v in items) and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in items):
+            return [float(v) for v in items]
+        return items
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def node_parameters(config: ExperimentConfig, q0: np.ndarray, options: RunOptions, bag_path: Path) -> dict[str, dict]:
+    """The parameter file's content: shared settings under ``/**``, one section per node."""
+    lockstep = options.mode == "lockstep"
+    controller = dict(config.section("controller"))
+    if options.law is not None and controller.get("law", "smfc") != options.law:
+        controller = {"law": options.law}
+    shared = {
+        "use_sim_time": lockstep,
+        "dt_s": config.dt_s,
+        "diagnostics_period_s": options.diagnostics_period_s,
+        "robot": dict(config.section("robot")),
+    }
+    params = {
+        "/**": shared,
+        "ur5_hardware": {
+            "initial_positions": [float(x) for x in q0],
+            "max_steps": config.steps,
+            "autostart": False,
+            "plant": dict(config.section("plant")),
+        },
+        "trajectory_publisher": {"trajectory": dict(config.section("trajectory"))},
+        "ekf_ik": {"ik": dict(config.section("ik"))},
+        "smfc_controller": {"controller": controller, "uncertainty": dict(config.section("uncertainty"))},
+        "bag_recorder": {"bag_path": str(bag_path)},
+    }
+    return {node: {k: _ros_value(v) for k, v in p.items() if v != {}} for node, p in params.items()}
+
+
+def _baseline_loop(duration_s: float, dt_s: float) -> subprocess.Popen[str]:
+    """Start a bare Python loop that sleeps to each 1 kHz deadline and counts misses."""
+    code = (
+        "import time, json, sys\n"
+        f"dt={dt_s!r}; n=int({duration_s!r}/dt)\n"
+        "t0=time.perf_counter(); missed=0; late=[]\n"
+        "for k in range(1, n+1):\n"
+        "    target=t0+k*dt\n"
+        "    now=time.perf_counter()\n"
+        "    if target>now: time.sleep(target-now)\n"
+        "    wake=time.perf_counter(); delay=wake-target; late.append(delay)\n"
+        "    if delay>dt: missed+=1\n"
+        "late.sort()\n"
+        "print(json.dumps({'periods': n, 'missed_periods': missed, 'missed_fraction': missed/n,"
+        " 'wake_delay_p50_us': late[n//2]*1e6, 'wake_delay_p99_us': late[int(n*0.99)]*1e6}))\n"
+    )
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+
+
+def _start_time(probe: ReadinessProbe, deadline_s: float, watch: list[NodeProcess]) -> None:
+    from std_srvs.srv import Trigger
+
+    client = probe.node.create_client(Trigger, "/ur5_hardware/start")
+    probe.spin_until(client.service_is_ready, timeout_s=deadline_s, what="service /ur5_hardware/start", watch=watch)
+    future = client.call_async(Trigger.Request())
+    probe.spin_until(future.done, timeout_s=deadline_s, what="answer of /ur5_hardware/start", watch=watch)
+    result = future.result()
+    if result is None or not result.success:
+        raise RunError(f"/ur5_hardware/start refused: {getattr(result, 'message', 'no answer')}")
+
+
+class _HardwareWatch:
+    """Follows /clock (progress) and the hardware's diagnostics (finished, counts)."""
+
+    def __init__(self, probe: ReadinessProbe) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        self.clock_ns = 0
+        self.finished = False
+        self.hardware: dict[str, str] = {}
+        qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        probe.node.create_subscription(Clock, "/clock", self._on_clock, qos)
+        probe.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
+
+    def _on_clock(self, msg: Any) -> None:
+        self.clock_ns = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+
+    def _on_diagnostics(self, msg: Any) -> None:
+        for status in msg.status:
+            if status.name == "ur5_hardware: state":
+                self.hardware = {kv.key: kv.value for kv in status.values}
+                if status.message == "finished":
+                    self.finished = True
+
+
+def run_experiment(
+    config: ExperimentConfig,
+    out_dir: str | Path,
+    options: RunOptions | None = None,
+    progress: ProgressCallback | None = None,
+) -> dict[str, Any]:
+    """Run ``config`` through the five node processes; write and return the summary.
+
+    Raises:
+        InfeasibleTrajectoryError: the reference fails the feasibility check (nothing started).
+        RunError: a node died or a deadline passed (the others stopped, the bag kept).
+    """
+    options = options or RunOptions()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    bag_path = out / "bag"
+    if bag_path.exists():
+        raise ConfigurationError("out", str(out), "a directory without a previous run's bag/")
+    experiment = build_experiment(config)
+    feasibility = check_trajectory(
+        experiment.model, experiment.ik, experiment.trajectory, config.dt_s, experiment.ik_seed
+    )
+    feasibility.raise_if_infeasible()
+    q0 = initial_joint_positions(experiment)
+    params_file = write_params_file(out / "params.yaml", node_parameters(config, q0, options, bag_path))
+    log_dir = out / "logs"
+    processes: list[NodeProcess] = []
+    summary: dict[str, Any] = {
+        "experiment": config.name,
+        "mode": options.mode,
+        "law": options.law or config.section("controller").get("law", "smfc"),
+        "steps_planned": config.steps,
+        "duration_s": config.duration_s,
+        "feasibility": feasibility.summary(),
+    }
+    failure: str | None = None
+    baseline: subprocess.Popen[str] | None = None
+    with acquire_domain() as domain:
+        summary["ros_domain_id"] = domain.domain_id
+        try:
+            for executable, name in NODES:
+                processes.append(
+                    NodeProcess(
+                        executable, domain=domain, log_dir=log_dir, node_name=name,
+                        params_files=[params_file], prefix=options.prefix,
+                    ).start()
+                )
+            with ReadinessProbe(domain) as probe:
+                t_ready = time.monotonic()
+                probe.wait_for_nodes([n for _, n in NODES], timeout_s=options.ready_timeout_s, watch=processes)
+                topics = {
+                    "/joint_states": (1, 2), "/effort_command": (1, 2), "/cartesian_reference": (1, 2),
+                    "/joint_reference": (1, 2), "/tcp_pose": (1, 1), "/diagnostics": (3, 1),
+                }
+                if options.mode == "lockstep":
+                    topics["/clock"] = (1, 2)
+                probe.wait_for_topics(topics, timeout_s=options.ready_timeout_s, watch=processes)
+                probe.spin_for(options.settle_s)
+                summary["ready_s"] = time.monotonic() - t_ready
+                watch = _HardwareWatch(probe)
+                if options.mode == "realtime":
+                    baseline = _baseline_loop(config.duration_s, config.dt_s)
+                _start_time(probe, options.ready_timeout_s, processes)
+                t_start = time.monotonic()
+                limit = options.run_timeout_factor * config.duration_s + options.run_timeout_extra_s
+                last_report = 0.0
+                while not watch.finished:
+                    for p in processes:
+                        if not p.is_alive():
+                            raise RunError(
+                                f"node {p.label} (pid {p.pid}) died with exit status {p.returncode} "
+                                f"during the run:\n{p.log_tail()}"
+                            )
+                    elapsed = time.monotonic() - t_start
+                    if elapsed > limit:
+                        raise RunError(f"run did not finish within {limit:.0f} s (hardware: {watch.hardware})")
+                    probe.spin_for(0.05)
+                    sim_s = watch.clock_ns * 1e-9 if options.mode == "lockstep" else min(elapsed, config.duration_s)
+                    if progress is not None and elapsed - last_report >= 0.2:
+                        progress(sim_s, config.duration_s, f"{elapsed:.1f} s wall")
+                        last_report = elapsed
+                wall = time.monotonic() - t_start
+                if progress is not None:
+                    progress(config.duration_s, config.duration_s, f"{wall:.1f} s wall")
+                summary["wall_time_s"] = wall
+                summary["real_time_factor"] = config.duration_s / wall if wall > 0 else math.inf
+                summary["hardware_final"] = watch.hardware
+                probe.spin_for(0.5)  # let the last messages reach the recorder
+        except Ur5SmfcError as err:
+            failure = str(err)
+        finally:
+            for p in processes:
+                p.sample_peak_rss()
+            exit_codes: dict[str, int | None] = {}
+            for p in reversed(processes[1:]):
+                exit_codes[p.label] = p.stop(options.stop_timeout_s) if p.is_alive() else p.returncode
+            if processes:
+                recorder = processes[0]
+                exit_codes[recorder.label] = recorder.stop(options.stop_timeout_s) if recorder.is_alive() else recorder.returncode
+            summary["exit_codes"] = exit_codes
+            summary["peak_rss_mb"] = {p.label: p.peak_rss_mb for p in processes}
+            if baseline is not None:
+                try:
+                    text, _ = baseline.communicate(timeout=config.duration_s + 30)
+                    summary["baseline_sleep_loop"] = json.loads(text)
+                except (subprocess.TimeoutExpired, json.JSONDecodeError) as exc:
+                    baseline.kill()
+                    summary["baseline_sleep_loop"] = {"error": str(exc)}
+    bad_exits = {k: v for k, v in summary["exit_codes"].items() if v not in (0, None)}
+    if failure is None and bad_exits:
+        failure = f"nodes exited with non-zero status: {bad_exits}"
+    if bag_path.exists():
+        from ur5_smfc.analysis.bag_analysis import metrics_from_bag
+
+        try:
+            summary["metrics"] = metrics_from_bag(bag_path, recover=failure is not None)
+        except Ur5SmfcError as err:
+            summary["metrics"] = None
+            failure = failure or f"bag could not be analysed: {err}"
+        metrics = summary.get("metrics") or {}
+        summary["E_p"] = metrics.get("E_p")
+        summary["E_o"] = metrics.get("E_o")
+    summary["bag"] = str(bag_path)
+    summary["failure"] = failure
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    if failure is not None:
+        raise RunError(failure)
+    return summary
