@@ -419,7 +419,7 @@ class _SolverBase:
         """
         J = pin.computeFrameJacobian(self._pin_model, self._pin_data, q, self._frame, _LWA)
         placement = pin.updateFramePlacement(self._pin_model, self._pin_data, self._frame)
-        m00, m01, m02, m10, m11, m12, m20, m21, m22 = (Rd @ placement.rotation.T).ravel().tolist()
+        m00, m01, m02, m10, m11, m12, m20, m21, m22 = Rd.dot(placement.rotation.T).ravel().tolist()
         px, py, pz = placement.translation.tolist()
         ex, ey, ez = pd[0] - px, pd[1] - py, pd[2] - pz
         gx, gy, gz = m21 - m12, m02 - m20, m10 - m01
@@ -574,11 +574,11 @@ class EkfIk(_SolverBase):
             # and Js^T es = H^T R^-1 (T_d - h) with es = (sqrt(wp) e, sqrt(wo / 2) g).
             sp, so = sqrt(wp), sqrt(2.0 * wo)
             J *= np.array((sp, sp, sp, so, so, so))[:, None]
-            a = J.T @ J
+            a = J.T.dot(J)  # (.dot: less call overhead than @ on 6x6)
             a += info  # A = P^-1 + H^T R^-1 H: symmetric positive definite (P^-1 is)
             llt.compute(a)  # a failure would show as a non-finite cost next pass
             hw = 0.5 * so
-            q = q + llt.solve(J.T @ np.array((sp * ex, sp * ey, sp * ez, hw * gx, hw * gy, hw * gz)))
+            q = q + llt.solve(np.array((sp * ex, sp * ey, sp * ez, hw * gx, hw * gy, hw * gz)).dot(J))
             k += 1
             if with_q:
                 cov = llt.solve(eye) + q_matrix  # P = A^-1 + Q
@@ -654,10 +654,10 @@ class LevenbergMarquardtIk(_SolverBase):
                 return _Attempt(q, False, k, pe2, angle, stalled)
             if stall_check:
                 history.append(cost)
-            a = J.T @ (row_scale * J)  # H^T H = J_v^T J_v + 2 J_w^T J_w
+            a = J.T.dot(row_scale * J)  # H^T H = J_v^T J_v + 2 J_w^T J_w
             a += lam * eye
             llt.compute(a)
-            q_try = q + llt.solve(J.T @ np.array((ex, ey, ez, gx, gy, gz)))  # H^T (T_d - h)
+            q_try = q + llt.solve(np.array((ex, ey, ez, gx, gy, gz)).dot(J))  # H^T (T_d - h)
             k += 1
             J_try, terms = evaluate(q_try, Rd, pd)
             cost_try = terms[6] + 8.0 * sin(0.5 * terms[7]) ** 2
