@@ -11,8 +11,9 @@ target ``T_d`` is the same 12 values of the desired pose. Its Jacobian ``H = dh/
 
 The filter never forms H. With the measurement covariance R = diag(r_p on the three
 position entries, r_o on the nine rotation entries) and an orthonormal FK rotation
-``R(theta) = (r_1 r_2 r_3)``, the identities ``sum_j skew(r_j)^T skew(r_j) = 2 I`` and
-``sum_j skew(r_j)^T (rd_j - r_j) = sum_j r_j x rd_j`` give, exactly,
+``R(theta) = (r_1 r_2 r_3)`` (the rotation rows of H for column j of R are
+``-skew(r_j) J_w``), the identities ``sum_j skew(r_j)^T skew(r_j) = 2 I`` and
+``sum_j skew(r_j) (rd_j - r_j) = sum_j r_j x rd_j`` give, exactly,
 
     H^T R^-1 H          = J_v^T J_v / r_p + 2 J_w^T J_w / r_o
     H^T R^-1 (T_d - h)  = J_v^T (p_d - p) / r_p + J_w^T g / r_o,
@@ -177,7 +178,7 @@ class IkOptions:
         orientation_tolerance_rad: ... and the angle of ``R_d R^T <=`` this [rad].
         strict: raise :class:`UnreachablePoseError` instead of returning ``converged=False``.
         max_restarts: random restarts allowed after the seed's attempt stalls (0: none).
-        time_budget_s: wall-time bound of a solve with restarts [s] (None: none; note that
+        time_budget_s: wall-time bound of a solve, restarts included [s] (None: none; note that
             a time bound makes results depend on the machine's speed).
         restart_seed: seed of the restart generator (re-seeded at each solve).
         stall_window: an attempt has stalled when its squared residual has not fallen
