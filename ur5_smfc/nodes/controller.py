@@ -86,7 +86,7 @@ class SmfcController(Node):
         self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.references: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.latest_reference: tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
-        self.counts = {"commands": 0, "holds": 0, "rejected_inputs": 0}
+        self.counts = {"commands": 0, "holds": 0, "rejected_inputs": 0, "waited_for_reference": 0}
         self.last_issue = ""
         self.get_logger().info(f"{law} controller ready ({'lockstep' if self.lockstep else 'real time'})")
 
@@ -115,6 +115,8 @@ class SmfcController(Node):
             return
         if self.lockstep:
             self.states[stamp] = (q, qd)
+            if stamp not in self.references:
+                self.counts["waited_for_reference"] += 1
             self._answer_ready(stamp)
             return
         age_state = (self.get_clock().now().nanoseconds - stamp) * 1e-9

@@ -80,6 +80,9 @@ class Ur5Hardware(Node):
         self.lockstep_wait_s = declare(
             self, "lockstep_wait_s", 2.0, "lockstep: wall time to wait for a command before holding [s]", 1e-3, 60.0
         )
+        self.clock_every = declare(
+            self, "clock_period_steps", 10, "lockstep: publish /clock every this many steps", 1, 1000
+        )
         self.autostart = declare(
             self, "autostart", True, "start time once a controller is connected, without waiting for ~/start"
         )
@@ -174,9 +177,9 @@ class Ur5Hardware(Node):
     def _publish_state(self) -> None:
         stamp_ns = self._stamp_ns()
         self.current_stamp_ns = stamp_ns
-        if self.pub_clock is not None:
-            self.pub_clock.publish(Clock(clock=ns_to_stamp(stamp_ns)))
         self.pub_state.publish(joint_state_message(stamp_ns, self.state.q, self.state.qd, self.applied))
+        if self.pub_clock is not None and self.k % self.clock_every == 0:
+            self.pub_clock.publish(Clock(clock=ns_to_stamp(stamp_ns)))
         if self.publish_tcp:
             self.pub_tcp.publish(pose_message(stamp_ns, self.model.forward_kinematics(self.state.q)))
         self._published_at = time.perf_counter()

@@ -44,7 +44,9 @@ class TrajectoryPublisher(Node):
         self.lockstep = bool(declare(self, "use_sim_time", False, "lockstep (true) or real time (false)"))
         self.dt_s = dt_from_config(declare(self, "dt_s", 0.001, "control period [s]", 1e-4, 0.01))
         self.dt_ns = int(round(self.dt_s * 1e9))
-        self.lead_steps = declare(self, "lead_steps", 20, "lockstep: poses published ahead of /clock", 1, 100000)
+        self.lead_steps = declare(
+            self, "lead_steps", 50, "lockstep: poses published ahead of /clock (>= the clock period in steps)", 1, 100000
+        )
         self.frame_id = declare(self, "frame_id", "base", "frame of the poses (the DH base frame)")
         config = section(self, "trajectory") or dict(DEFAULT_TRAJECTORY)
         self.trajectory = trajectory_from_config(config)
