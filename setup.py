@@ -35,7 +35,17 @@ setup(
         "matplotlib>=3.8,<4",
         "PyYAML>=6.0,<7",
     ],
-    extras_require={"test": ["pytest>=8,<10", "pytest-timeout>=2.3,<3"]},
+    extras_require={
+        "test": [
+            "pytest>=8,<10",
+            "pytest-timeout>=2.3,<3",
+            # test/test_ament_install.py: `colcon build` of the ament_python layout that
+            # `ros2 run ur5_smfc <node>` needs (colcon-ros: ament_python packages).
+            "colcon-core>=0.21,<0.22",
+            "colcon-ros>=0.5,<0.6",
+            "colcon-python-setup-py>=0.2.9,<0.3",
+        ]
+    },
     zip_safe=True,
     maintainer="ur5_smfc developers",
     maintainer_email="dev@ur5-smfc.local",
