@@ -139,7 +139,7 @@ def test_errors_and_sliding_variable_follow_eq19_eq20() -> None:
 
 def test_smfc_torque_is_eq28_with_the_sign_of_s() -> None:
     rng = np.random.default_rng(28)
-    law = _smfc()
+    law = _smfc(feedforward="paper")  # eq. (28) as printed (the default is "sliding")
     state = law.initial_state()
     # Make the consequents rule-dependent so that the fuzzy weighting matters.
     state = SmfcState(state.psi * rng.uniform(0.5, 1.5, state.psi.shape),
@@ -252,7 +252,7 @@ def test_delta_modification_keeps_adaptation_bounded_over_a_long_run() -> None:
     results = {}
     for delta in (0.0, 2.0):
         law = _smfc(rho=20.0, gamma=20.0, delta=delta, psi0_nm=0.05, theta0_nm_s_rad=0.0,
-                    psi_max_nm=math.inf, theta_max_nm_s_rad=math.inf)
+                    psi_max_nm=math.inf, theta_max_nm_s_rad=math.inf, feedforward="paper")
         st = law.initial_state()
         q, qd = Q0.copy(), np.zeros(6)
         sup_hs = np.zeros((6, 81))

@@ -26,16 +26,20 @@ SMFC (eq. 26 to 28 with the fuzzy systems of eq. 13 to 18 and the adaptation of 
     psi_i   <- psi_i   + dt rho_i   (h_i |s_i| - delta psi_i)                          (44)
     theta_i <- theta_i + dt gamma_i (w_i s_i^2 - delta theta_i)
 
-- Eq. (28) has no ``lambda edot`` in the feedforward, although ``M lambda edot`` appears in
-  eq. (22). That term is not lost: the closed loop of eq. (28) on the exact model is, per
-  joint and ignoring coupling, ``m e_ddot + k edot + k lambda e = -psi sgn(s) + disturbance``
-  with ``k = w^T theta``: a PD loop (damping k, stiffness k lambda) plus switching, stable
-  for every ``k > 0``; the error decays at about ``lambda`` once ``k / m >> 4 lambda``, but s
-  is not driven to zero in finite time (the Lyapunov argument of eq. 29 to 43 silently
-  drops ``s^T M lambda edot``; it holds only where ``w^T theta`` dominates ``lambda M``).
-  ``feedforward="sliding"`` uses the textbook ``M_n (qdd_d + lambda edot)``, for which
-  ``M sdot = -psi sgn(s) - k s + disturbance``: s itself decays at rate k / m. The default
-  follows the paper.
+- Feedforward. Eq. (28) as printed has no ``lambda edot`` term, although ``M lambda edot``
+  appears in eq. (22) and (29) and is gone from eq. (30) (which carries an unexplained
+  ``- s^T tau_r`` in its place). The derivation of eq. (30) to (43) holds only if the law
+  cancels it, i.e. with ``M_n (qdd_d + lambda edot)``: then, on the exact model,
+  ``M sdot = -h^T psi sgn(s) - w^T theta s + disturbance`` and s reaches zero (or, sampled,
+  its quasi-sliding band) in the finite time of eq. (43). Without it (``feedforward=
+  "paper"``), the closed loop is, per joint and ignoring coupling,
+  ``m e_ddot + k edot + k lambda e = -psi sgn(s) + disturbance`` with ``k = w^T theta``: a PD
+  loop plus switching, stable for every ``k > 0`` but with no finite-time reaching of s.
+  **Default: ``"sliding"``**, the law the paper's stability proof is about; measured on the
+  UR5 (trajectory 2, r = 0.1 m, and trajectory 1, 4 uncertainty seeds, friction on, the
+  other defaults as below) it also tracks better: E_p 6.1e-5 m against 6.8e-5 m
+  (trajectory 2) and 5.9e-5 against 6.4e-5 (trajectory 1). ``"paper"`` keeps eq. (28) to
+  the letter.
 - The adaptation is integrated with the control period by explicit Euler; ``psi`` and
   ``theta`` used at step k are the ones before the update, and the update is applied after
   the torque is computed (the torque at step k depends only on data up to step k). With
@@ -50,16 +54,26 @@ SMFC (eq. 26 to 28 with the fuzzy systems of eq. 13 to 18 and the adaptation of 
   UR5 (Kufieta Model C, over the joint space: :data:`UR5_MIN_DIAGONAL_INERTIA_KGM2`):
   ``theta0 = 0.5 m_i / dt`` with ``dt = 1 ms``, half of what a 1 kHz velocity loop on that
   inertia tolerates (a zero-order-hold loop ``m vdot = -k v`` is stable for ``k dt / m < 2``);
-  ``psi0`` is the size of the matched uncertainty N of eq. (35) that the switching part
-  must dominate (eq. 40 to 42: ``min psi* >= eta_1 / min h`` with ``eta_1 > N``): the
-  plant's Coulomb friction (7.2, 5.5, 5.7, 0.7, 0.7, 0.65 N m) plus the 10 % model error
-  on gravity (up to about 4 N m on joint 2 and 1.7 N m on joint 3), rounded up:
-  :data:`DEFAULT_PSI0_NM` = (8, 10, 8, 0.8, 0.8, 0.7) N m. Measured on the UR5 plant with
-  friction (joint-space sine references of 0.1 rad/s), this cuts the RMS joint errors of
-  joints 1, 4, 5 by 3 to 10 times against a switching gain of only a few percent of it, at
-  the price of switching torques of that size at the control rate; the wrist-3 joint,
-  whose inertia (1.4e-4 kg m^2) is too small for any 1 kHz loop to hold against 0.65 N m
-  of Coulomb friction, stays at errors of several 1e-2 rad with every law.
+  ``psi0`` (:data:`DEFAULT_PSI0_NM`) is **1.15 times the Coulomb level of the joint
+  friction**, ``1.15 F = (8.28, 6.325, 6.555, 0.805, 0.805, 0.7475) N m`` with Kufieta's
+  ``F = (7.2, 5.5, 5.7, 0.7, 0.7, 0.65)``: the switching part covers the Coulomb friction
+  with a 15 % margin, and the rest of the uncertainty N of eq. (35) (the viscous part of the
+  friction, up to about 0.45 F at this arm's speeds, and the 10 % model error) is left to
+  the linear part and the feedforward. This is a measured choice against the textbook one
+  (``psi0 >= N``, eq. 40 to 42), because the switching is sampled at 1 kHz: whenever psi
+  exceeds the disturbance by a wide margin, the relay flips sign at almost every period
+  (quasi-sliding mode) and its one-period delay leaves a mean error of about
+  ``d dt / (m lambda)`` (d the disturbance, m the joint's inertia): 2e-4 rad on the elbow.
+  With psi close to the Coulomb level the relay mostly pushes one way, as a friction
+  compensation, and the linear part takes the remainder. Measured (UR5, sliding
+  feedforward, trajectory 2 with r = 0.1 m and trajectory 1 for 5 s, uncertainty seeds 0 to
+  3, friction on), E_p [1e-5 m] for ``psi0 = c F``: c = 1.05: 7.6 / 5.8; 1.1: 6.4 / 5.2;
+  1.15: 6.1 / 5.9; 1.2: 6.6 / 6.3; 0.9 (below the Coulomb level, the switching cannot hold
+  the friction): 15 / 13 (seed 0); the previous rule, friction plus 10 % of gravity,
+  (8, 10, 8, 0.8, 0.8, 0.7) N m: 8.5 (10 seeds) / 6.3. The elbow's sign flips fall from
+  47 % to 9 % of the periods, its mean error from 1.9e-4 to 8e-5 rad. The wrist-3 joint,
+  whose link inertia (1.4e-4 kg m^2) is tiny against 0.65 N m of Coulomb friction, is held
+  only because of the rotor inertia of the plant (``core.robot.DEFAULT_ARMATURE_KGM2``).
 - Bounds (not in the paper): after each update the consequents are projected on
   ``[0, psi_max]`` and ``[0, theta_max]`` (defaults: twice the initial values). The
   delta-modification alone bounds them only by ``max(w s^2) / delta``, reached with a time
@@ -88,7 +102,7 @@ Configuration (:func:`control_law_from_config`)::
     {"law": "smfc", "lambda": 50.0, "rho": 0.1, "gamma": 0.1, "delta": 0.01,
      "psi0_nm": [...6], "theta0_nm_s_rad": [...6], "psi_max_nm": [...6],
      "theta_max_nm_s_rad": [...6], "switching": "sign",
-     "boundary_layer_rad_s": 0.01, "feedforward": "paper",
+     "boundary_layer_rad_s": 0.01, "feedforward": "sliding",
      "fuzzy_switching": {...}, "fuzzy_linear": {...}}        (fuzzy: see fuzzy.partition_from_config)
     {"law": "smc", "lambda": 50.0, "switching_gain_nm": [...], "boundary_layer_rad_s": [...],
      "linear_gain_nm_s_rad": [...]}
@@ -111,6 +125,7 @@ from numpy.typing import ArrayLike
 
 from ur5_smfc.core.errors import ConfigurationError
 from ur5_smfc.core.fuzzy import FuzzyPartition, default_partition, firing_strengths, partition_from_config
+from ur5_smfc.core.joint_reference import JointReference
 from ur5_smfc.core.robot import DEFAULT_ARMATURE_KGM2, N_JOINTS
 
 __all__ = [
@@ -150,9 +165,10 @@ UR5_MIN_DIAGONAL_INERTIA_KGM2 = tuple(
 _DT_DESIGN_S = 1e-3
 #: Default initial linear consequents theta_i(0) = 0.5 m_i / (1 ms) [N m s/rad].
 DEFAULT_THETA0_NM_S_RAD = tuple(round(0.5 * m / _DT_DESIGN_S, 6) for m in UR5_MIN_DIAGONAL_INERTIA_KGM2)
-#: Default initial switching consequents psi_i(0) [N m]: the bound on friction plus 10 % of
-#: gravity the switching part must dominate (module docstring).
-DEFAULT_PSI0_NM = (8.0, 10.0, 8.0, 0.8, 0.8, 0.7)
+#: Coulomb level F_i of the plant's joint friction (Kufieta, ``reference/ur5-facts.md``) [N m].
+_KUFIETA_COULOMB_NM = (7.2, 5.5, 5.7, 0.7, 0.7, 0.65)
+#: Default initial switching consequents psi_i(0) = 1.15 F_i [N m] (module docstring).
+DEFAULT_PSI0_NM = tuple(round(1.15 * f, 6) for f in _KUFIETA_COULOMB_NM)
 
 
 # --------------------------------------------------------------------------------------------
@@ -181,14 +197,6 @@ class JointMeasurement(NamedTuple):
 
     q: np.ndarray
     qd: np.ndarray
-
-
-class JointReference(NamedTuple):
-    """Desired q_d [rad], qd_d [rad/s], qdd_d [rad/s^2], (6,) each (from the IK)."""
-
-    q: np.ndarray
-    qd: np.ndarray
-    qdd: np.ndarray
 
 
 class EmptyState(NamedTuple):
@@ -325,7 +333,8 @@ class SmfcParameters:
         theta0_nm_s_rad: initial value of every linear consequent theta_ij [N m s/rad].
         switching: ``"sign"`` (true sign, paper) or ``"saturation"`` (sat(s / phi)).
         boundary_layer_rad_s: phi per joint [rad/s], used with ``"saturation"``.
-        feedforward: ``"paper"`` (M_n qdd_d, eq. 28) or ``"sliding"`` (M_n (qdd_d + lambda edot)).
+        feedforward: ``"sliding"`` (default: M_n (qdd_d + lambda edot), the law of the
+            derivation of eq. 30 to 43) or ``"paper"`` (M_n qdd_d, eq. 28 as printed).
         psi_max_nm: upper bound of every psi_ij per joint [N m] (projection after each
             update); None (default) means 2 psi0_nm, ``inf`` disables it.
         theta_max_nm_s_rad: the same for theta_ij [N m s/rad]; None means 2 theta0.
@@ -341,7 +350,7 @@ class SmfcParameters:
     theta0_nm_s_rad: tuple[float, ...] = DEFAULT_THETA0_NM_S_RAD
     switching: str = "sign"
     boundary_layer_rad_s: tuple[float, ...] = (0.01,) * N_JOINTS
-    feedforward: str = "paper"
+    feedforward: str = "sliding"
     psi_max_nm: tuple[float, ...] | None = None
     theta_max_nm_s_rad: tuple[float, ...] | None = None
     partition_switching: FuzzyPartition = field(default_factory=default_partition)
@@ -536,8 +545,9 @@ class SmcParameters:
     ``M sdot = -K sat(s / phi) - K_d s + disturbance`` on the exact model.
 
     Defaults: ``K_d = theta0`` of the SMFC (0.5 m_i / 1 ms) and ``K = psi0`` of the SMFC
-    (the uncertainty bound, (8, 10, 8, 0.8, 0.8, 0.7) N m), so that the baselines differ from
-    the SMFC only in their structure; ``phi = K / K_d``, so that inside the layer the
+    (1.15 times the Coulomb friction, (8.28, 6.325, 6.555, 0.805, 0.805, 0.7475) N m), so
+    that the baselines differ from the SMFC only in their structure; ``phi = K / K_d``, so
+    that inside the layer the
     switching part doubles the linear gain and the loop stays at
     ``(K / phi + K_d) dt / m_i = 1`` at its lightest (stable, with margin 2).
 
