@@ -8,9 +8,18 @@ the ROS lockstep...), write ``def my_section(args) -> dict`` and register it wit
 ``@section("name")``; its options, if any, go in :func:`build_parser`.
 
 Sections:
-  ik   cold solves from q_home (1,000 random reachable poses), tracking of trajectory 2 at
-       1 kHz, covariance resetting, the printed trajectory 2, and the recorded real-arm poses
-       (``ur5_smfc.analysis.ik_benchmark.run_ik_benchmark``); about a minute.
+  ik        cold solves from q_home (1,000 random reachable poses), tracking of trajectory 2
+            at 1 kHz, covariance resetting, the printed trajectory 2, and the recorded real-arm
+            poses (``ur5_smfc.analysis.ik_benchmark.run_ik_benchmark``); about a minute.
+  loop      the in-process closed loop (``simulate``) on the default experiment (trajectory 2,
+            radius 0.1 m): wall time, real-time factor, cost of each component of a step
+            (trajectory pose, IK stream step, law step, plant step, FK), median and p99.
+  lockstep  the default experiment through the five node processes in lockstep: real-time
+            factor, wall time, state-to-command latency p50/p99, peak RSS per node, next to
+            a bare two-process rclpy ping-pong measured before and after (round trips/s).
+  realtime  the default experiment in real time: late/missing fraction, latency and period
+            p50/p99, and the bare 1 kHz sleep loop measured alongside.
+  (``ur5_smfc.analysis.loop_benchmark``; each ROS section in a ROS domain of its own.)
 """
 
 from __future__ import annotations
@@ -24,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from ur5_smfc.analysis.ik_benchmark import run_ik_benchmark
+from ur5_smfc.analysis.loop_benchmark import lockstep_figures, loop_figures, realtime_figures
 
 DEFAULT_RECORDED = Path(__file__).resolve().parents[2] / "shared" / "data" / "ur5_recorded"
 
@@ -53,6 +63,24 @@ def ik_section(args: argparse.Namespace) -> dict[str, Any]:
     return run_ik_benchmark(n_poses=args.ik_poses, pose_seed=args.ik_seed, recorded_data_dir=data)
 
 
+@section("loop")
+def loop_section(args: argparse.Namespace) -> dict[str, Any]:
+    """The in-process closed loop and the cost of each component (ur5_smfc.analysis.loop_benchmark)."""
+    return loop_figures(repeats=args.loop_repeats)
+
+
+@section("lockstep")
+def lockstep_section(args: argparse.Namespace) -> dict[str, Any]:
+    """The five node processes in lockstep, next to a bare rclpy ping-pong baseline."""
+    return lockstep_figures(pingpong_s=args.pingpong_s, run_dir=args.run_dir)
+
+
+@section("realtime")
+def realtime_section(args: argparse.Namespace) -> dict[str, Any]:
+    """The five node processes in real time, next to a bare 1 kHz sleep loop."""
+    return realtime_figures(run_dir=args.run_dir)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line (every section's options included)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -68,6 +96,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--recorded-data", default=str(DEFAULT_RECORDED),
         help="directory of the recorded UR5 logs (skipped when absent; '' to skip)",
     )
+    loop = parser.add_argument_group("loop, lockstep and realtime sections")
+    loop.add_argument("--loop-repeats", type=int, default=3, help="runs of simulate() (the fastest is reported)")
+    loop.add_argument("--pingpong-s", type=float, default=3.0, help="measured time of each ping-pong baseline [s]")
+    loop.add_argument(
+        "--run-dir", type=Path, default=None,
+        help="keep the ROS runs in RUN_DIR/lockstep and RUN_DIR/realtime (default: temporary, removed)",
+    )
     return parser
 
 
@@ -76,6 +111,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.ik_poses < 1:
         print("--ik-poses must be >= 1", file=sys.stderr)
+        return 2
+    if args.loop_repeats < 1 or not args.pingpong_s > 0:
+        print("--loop-repeats must be >= 1 and --pingpong-s > 0", file=sys.stderr)
         return 2
     report: dict[str, Any] = {}
     for name in args.only or list(SECTIONS):

@@ -1,0 +1,436 @@
+"""Figures of the closed loop: in process, through the five node processes, and in real time.
+
+Everything here is measurement (wall clocks, processes), so it lives outside
+``ur5_smfc.core``. The three functions below are the ``loop``, ``lockstep`` and
+``realtime`` sections of ``scripts/bench.py``:
+
+- :func:`loop_figures`: :func:`ur5_smfc.core.simulation.simulate` on an experiment (wall
+  time, real-time factor), and the cost of each component of one step measured by a timed
+  pass that makes the same calls in the same order (trajectory pose, IK stream step, law
+  step, plant step, forward kinematics), checked to give the same joint trajectory.
+- :func:`lockstep_figures`: the experiment through :func:`ur5_smfc.launch.experiment_run.
+  run_experiment` in lockstep: real-time factor, steps per wall second, the hardware's
+  state-to-command latency, peak memory of every node; next to a bare two-process rclpy
+  ping-pong (:func:`pingpong_figures`) measured just before and just after the run as the
+  machine's baseline, so that a figure from a busy machine can be judged.
+- :func:`realtime_figures`: the experiment in real time: late and missing commands, the
+  latency, the period, and the bare 1 kHz sleep loop run alongside (``run_experiment``
+  measures it in the same run).
+
+The ping-pong: process ``echo`` answers every sensor_msgs/JointState on ``bench_ping``
+with the same message on ``bench_pong``; process ``ping`` sends the next one when the
+answer arrives and counts round trips for a fixed time. Both use the stack's lockstep
+QoS and rclpy's EventsExecutor, spun in slices of ``spin_until_future_complete`` (its
+``spin()`` runs no timers on this platform; see ``ur5_smfc.nodes.runtime``), each with its
+own deadline. They run as ``python -m ur5_smfc.analysis.loop_benchmark pingpong ROLE``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "DEFAULT_EXPERIMENT",
+    "loop_figures",
+    "lockstep_figures",
+    "realtime_figures",
+    "pingpong_figures",
+    "machine_figures",
+]
+
+DEFAULT_EXPERIMENT: dict[str, Any] = {"name": "default", "trajectory": {"kind": "paper_2", "radius_m": 0.1}}
+"""The default experiment: trajectory 2 with the reachable radius of 0.1 m, 1 kHz."""
+
+_PING_TOPIC, _PONG_TOPIC = "bench_ping", "bench_pong"
+
+
+def _stats_us(samples_s: np.ndarray) -> dict[str, float]:
+    v = np.asarray(samples_s, dtype=float) * 1e6
+    return {
+        "mean_us": float(v.mean()),
+        "median_us": float(np.median(v)),
+        "p99_us": float(np.percentile(v, 99)),
+        "max_us": float(v.max()),
+    }
+
+
+def machine_figures() -> dict[str, Any]:
+    """Python version, core count and load average (the context of every figure)."""
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (math.nan,) * 3
+    return {
+        "python": platform.python_version(),
+        "cpu_count": os.cpu_count(),
+        "load_average_1_5_15min": [round(x, 2) for x in load],
+    }
+
+
+# --------------------------------------------------------------------------- in process
+_COMPONENTS = ("trajectory_pose", "ik_stream_step", "law_step", "plant_step", "forward_kinematics")
+
+
+def _timed_pass(config: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The loop of ``simulate`` with a clock around each call: ((N, 5) costs [s], (N, 6) q)."""
+    from ur5_smfc.core.experiment import build_experiment
+    from ur5_smfc.core.plant import PlantState
+    from ur5_smfc.core.simulation import initial_joint_positions, pose_as_transported, step_time_s
+
+    n, dt = config.steps, config.dt_s
+    exp = build_experiment(config)
+    stream = exp.reference_stream()
+    stream_state = stream.initial_state()
+    law_state = exp.law.initial_state()
+    state = PlantState.at_rest(initial_joint_positions(exp))
+    cost = np.empty((n, len(_COMPONENTS)))
+    q = np.empty((n, 6))
+    clock = time.perf_counter
+    for k in range(n):
+        t0 = clock()
+        target = pose_as_transported(exp.trajectory.pose(step_time_s(k, dt)))
+        t1 = clock()
+        ref_step, stream_state = stream.step(stream_state, target)
+        t2 = clock()
+        ref = ref_step.reference
+        tau, law_state = exp.law.step(law_state, (state.q, state.qd), (ref.q, ref.qd, ref.qdd), dt)
+        t3 = clock()
+        plant_step = exp.plant.step(state, tau)
+        t4 = clock()
+        exp.model.forward_kinematics(state.q)
+        t5 = clock()
+        q[k] = state.q
+        state = plant_step.state
+        cost[k] = (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4)
+    return cost, q
+
+
+def loop_figures(raw: dict[str, Any] | None = None, repeats: int = 3) -> dict[str, Any]:
+    """``simulate`` on ``raw`` (default: :data:`DEFAULT_EXPERIMENT`) ``repeats`` times, and as
+    many timed passes giving the cost of each component of a step.
+
+    The timed pass makes the calls of ``simulate``'s loop in the same order with a clock
+    around each (trajectory pose with its quaternion round trip, IK stream step, law step,
+    plant step, forward kinematics of the measured joints); its joint trajectory is checked
+    to equal ``simulate``'s. The fastest of the runs is reported in each case (the others
+    mostly measure what else the machine was doing).
+
+    Returns a JSON-ready dict: ``steps``, ``simulated_s``, ``simulate_wall_time_s`` (min,
+    median), ``real_time_factor`` (simulated s per wall s, of the fastest run),
+    ``step_cost_us`` (median, p99, mean of the timed pass), ``components_us`` (each
+    component's mean, median, p99, max per step), ``timer_overhead_us`` and
+    ``timed_pass_matches_simulate``.
+    """
+    from ur5_smfc.core.experiment import experiment_from_dict
+    from ur5_smfc.core.simulation import simulate
+
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    config = experiment_from_dict(raw or DEFAULT_EXPERIMENT)
+    walls, result = [], None
+    for _ in range(repeats):
+        result = simulate(config)
+        walls.append(result.wall_time_s)
+    assert result is not None
+    passes = [_timed_pass(config) for _ in range(repeats)]
+    cost, q = min(passes, key=lambda p: float(p[0].sum()))
+    matches = all(np.array_equal(qp, result.q) for _, qp in passes)
+    total = cost.sum(axis=1)
+    overhead = np.empty(10_000)
+    for i in range(overhead.size):
+        t0 = time.perf_counter()
+        overhead[i] = time.perf_counter() - t0
+    best = float(min(walls))
+    return {
+        "experiment": config.name,
+        "steps": config.steps,
+        "simulated_s": config.duration_s,
+        "simulate_wall_time_s": {"min": best, "median": float(np.median(walls)), "runs": repeats},
+        "real_time_factor": config.duration_s / best,
+        "steps_per_wall_s": config.steps / best,
+        "step_cost_us": {
+            "median": float(np.median(total) * 1e6),
+            "p99": float(np.percentile(total, 99) * 1e6),
+            "mean": float(total.mean() * 1e6),
+        },
+        "components_us": {name: _stats_us(cost[:, i]) for i, name in enumerate(_COMPONENTS)},
+        "timed_pass_wall_time_s": [round(float(c.sum()), 3) for c, _ in passes],
+        "timer_overhead_us": float(np.median(overhead) * 1e6),
+        "timed_pass_matches_simulate": bool(matches),
+        "E_p": float(result.metrics().position_error_m),
+        "machine": machine_figures(),
+    }
+
+
+# --------------------------------------------------------------------------- ping-pong
+def _pingpong_main(role: str, duration_s: float, ready_timeout_s: float) -> int:
+    """One side of the ping-pong (run in its own process); ``ping`` prints its figures."""
+    import signal
+
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.task import Future
+    from sensor_msgs.msg import JointState
+
+    from ur5_smfc.nodes.qos import LOCKSTEP_QOS
+
+    stop = {"flag": False}
+
+    def on_signal(signum: int, frame: Any) -> None:
+        del signum, frame
+        stop["flag"] = True
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(f"bench_{role}")
+    executor = EventsExecutor()
+    executor.add_node(node)
+    never: Future = Future()
+    lifetime_s = ready_timeout_s + duration_s + 30.0  # the echo ends by itself at the latest then
+    t_start = time.monotonic()
+    try:
+        if role == "echo":
+            pong = node.create_publisher(JointState, _PONG_TOPIC, LOCKSTEP_QOS)
+            node.create_subscription(JointState, _PING_TOPIC, pong.publish, LOCKSTEP_QOS)
+            while not stop["flag"] and time.monotonic() - t_start < lifetime_s:
+                executor.spin_until_future_complete(never, timeout_sec=0.1)
+            return 0
+        ping = node.create_publisher(JointState, _PING_TOPIC, LOCKSTEP_QOS)
+        rtt: list[float] = []
+        state = {"sent_at": 0.0, "seq": 0, "measuring": False, "t0": 0.0}
+        msg = JointState()
+        msg.name = [f"joint_{i}" for i in range(6)]
+        msg.position = [0.0] * 6
+        msg.velocity = [0.0] * 6
+        msg.effort = [0.0] * 6
+
+        def send() -> None:
+            state["seq"] += 1
+            msg.header.stamp.nanosec = state["seq"] % 1_000_000_000
+            state["sent_at"] = time.perf_counter()
+            ping.publish(msg)
+
+        def on_pong(answer: JointState) -> None:
+            if answer.header.stamp.nanosec != state["seq"] % 1_000_000_000:
+                return  # an answer to a ping that was re-sent
+            now = time.perf_counter()
+            if state["measuring"]:
+                rtt.append(now - state["sent_at"])
+            send()
+
+        node.create_subscription(JointState, _PONG_TOPIC, on_pong, LOCKSTEP_QOS)
+        deadline = time.monotonic() + ready_timeout_s
+        while ping.get_subscription_count() < 1 or node.count_publishers(_PONG_TOPIC) < 1:
+            if stop["flag"] or time.monotonic() > deadline:
+                print(json.dumps({"error": f"echo not matched within {ready_timeout_s} s"}))
+                return 1
+            executor.spin_until_future_complete(never, timeout_sec=0.1)
+        send()
+        warmup_end = time.monotonic() + 0.5
+        end = warmup_end + duration_s
+        while not stop["flag"] and time.monotonic() < end:
+            if not state["measuring"] and time.monotonic() >= warmup_end:
+                state["measuring"], state["t0"] = True, time.perf_counter()
+                rtt.clear()
+            if time.perf_counter() - state["sent_at"] > 0.5:
+                send()  # lost during matching (never seen after it): ask again
+            executor.spin_until_future_complete(never, timeout_sec=0.1)
+        elapsed = time.perf_counter() - state["t0"]
+        if not rtt:
+            print(json.dumps({"error": "no round trip completed"}))
+            return 1
+        samples = np.array(rtt)
+        print(json.dumps({
+            "round_trips": len(rtt),
+            "measured_s": elapsed,
+            "round_trips_per_s": len(rtt) / elapsed,
+            "round_trip_us": _stats_us(samples),
+        }))
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def pingpong_figures(duration_s: float = 3.0, ready_timeout_s: float = 30.0) -> dict[str, Any]:
+    """Round trips per second of a bare two-process rclpy ping-pong (see the module doc).
+
+    Both processes run in a ROS domain of their own with loopback discovery; both are
+    ended by PID (the echo by SIGINT once the ping has reported).
+
+    Raises:
+        RuntimeError: the ping reported an error or did not finish by its deadline.
+    """
+    from ur5_smfc.launch.environment import acquire_domain
+    from ur5_smfc.launch.process import NodeProcess, stop_all
+
+    command = ["-m", "ur5_smfc.analysis.loop_benchmark", "pingpong"]
+    times = ["--duration", repr(duration_s), "--ready-timeout", repr(ready_timeout_s)]
+    with tempfile.TemporaryDirectory(prefix="ur5_smfc-pingpong-") as logs, acquire_domain() as domain:
+        echo = NodeProcess(sys.executable, domain=domain, log_dir=logs, label="echo", args=[*command, "echo", *times])
+        ping = NodeProcess(sys.executable, domain=domain, log_dir=logs, label="ping", args=[*command, "ping", *times])
+        try:
+            echo.start()
+            ping.start()
+            code = ping.wait(ready_timeout_s + duration_s + 30.0)
+            text = ping.stdout_path.read_text().strip().splitlines()
+        finally:
+            stop_all([ping, echo])
+        report = json.loads(text[-1]) if text else {"error": f"no output:\n{ping.log_tail()}"}
+        if code != 0 or "error" in report:
+            raise RuntimeError(f"ping-pong failed (status {code}): {report}\n{ping.log_tail()}")
+        report["ros_domain_id"] = domain.domain_id
+    return report
+
+
+# --------------------------------------------------------------------------- through ROS
+def _timing_from_summary(summary: dict[str, Any]) -> dict[str, Any]:
+    """The hardware's command timing: the summary's ``command_timing`` where present, else
+    the last values of its diagnostics (``metrics.timing``)."""
+    timing = summary.get("command_timing")
+    if timing:
+        return dict(timing)
+    diag = (summary.get("metrics") or {}).get("timing") or {}
+    hardware = summary.get("hardware_final") or {}
+    steps = summary.get("steps_planned") or 0
+
+    def number(key: str) -> float:
+        value = diag.get(key, hardware.get(key))
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            return math.nan
+
+    late, missing = number("late_commands"), number("missing_commands")
+    return {
+        "late_commands": late,
+        "missing_commands": missing,
+        "late_or_missing_fraction": (late + missing) / steps if steps else math.nan,
+        "latency_p50_us": number("latency_p50_us"),
+        "latency_p99_us": number("latency_p99_us"),
+        "period_p50_us": number("period_p50_us"),
+        "period_p99_us": number("period_p99_us"),
+    }
+
+
+def _run(
+    raw: dict[str, Any] | None,
+    mode: str,
+    run_dir: Path | None,
+    progress: Callable[[float, float, str], None] | None,
+) -> dict[str, Any]:
+    from ur5_smfc.core.experiment import experiment_from_dict
+    from ur5_smfc.launch.experiment_run import RunOptions, run_experiment
+
+    config = experiment_from_dict(raw or DEFAULT_EXPERIMENT)
+    if run_dir is not None:
+        out = Path(run_dir) / mode
+        return run_experiment(config, out, RunOptions(mode=mode), progress=progress)
+    with tempfile.TemporaryDirectory(prefix=f"ur5_smfc-bench-{mode}-") as tmp:
+        return run_experiment(config, tmp, RunOptions(mode=mode), progress=progress)
+
+
+def _json_ready(value: Any) -> Any:
+    """``value`` with NaN and infinities as None (JSON has no NaN)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    return value
+
+
+def _run_figures(summary: dict[str, Any]) -> dict[str, Any]:
+    timing = _json_ready(_timing_from_summary(summary))
+    wall = summary.get("wall_time_s")
+    steps = summary.get("steps_planned")
+    return {
+        "experiment": summary.get("experiment"),
+        "steps": steps,
+        "simulated_s": summary.get("duration_s"),
+        "wall_time_s": wall,
+        "real_time_factor": summary.get("real_time_factor"),
+        "steps_per_wall_s": steps / wall if wall else None,
+        "ready_s": summary.get("ready_s"),
+        "latency_p50_us": timing.get("latency_p50_us"),
+        "latency_p99_us": timing.get("latency_p99_us"),
+        "command_timing": timing,
+        "peak_rss_mb": summary.get("peak_rss_mb"),
+        "E_p": summary.get("E_p"),
+        "E_o": summary.get("E_o"),
+        "exit_codes": summary.get("exit_codes"),
+    }
+
+
+def lockstep_figures(
+    raw: dict[str, Any] | None = None,
+    pingpong_s: float = 3.0,
+    run_dir: Path | None = None,
+    progress: Callable[[float, float, str], None] | None = None,
+) -> dict[str, Any]:
+    """The experiment (default: :data:`DEFAULT_EXPERIMENT`) in lockstep through the five
+    node processes, between two ping-pong baselines (see the module doc).
+
+    ``steps_per_round_trip_rate`` divides the lockstep's steps per wall second by the mean
+    of the two baselines' round trips per second: each step needs at least the round trip
+    hardware -> controller -> hardware, so the ratio is comparable between machines.
+    ``run_dir`` keeps the run (``run_dir/lockstep``); default: a removed temporary directory.
+    """
+    before = pingpong_figures(pingpong_s)
+    summary = _run(raw, "lockstep", run_dir, progress)
+    after = pingpong_figures(pingpong_s)
+    out = _run_figures(summary)
+    baseline = 0.5 * (before["round_trips_per_s"] + after["round_trips_per_s"])
+    out["pingpong_baseline"] = {"before": before, "after": after, "round_trips_per_s_mean": baseline}
+    out["steps_per_round_trip_rate"] = out["steps_per_wall_s"] / baseline if out["steps_per_wall_s"] else None
+    out["hardware_final"] = summary.get("hardware_final")
+    out["machine"] = machine_figures()
+    return _json_ready(out)
+
+
+def realtime_figures(
+    raw: dict[str, Any] | None = None,
+    run_dir: Path | None = None,
+    progress: Callable[[float, float, str], None] | None = None,
+) -> dict[str, Any]:
+    """The experiment (default: :data:`DEFAULT_EXPERIMENT`) in real time: late and missing
+    commands, latency and period percentiles, and the bare 1 kHz sleep loop that
+    ``run_experiment`` runs alongside as the baseline."""
+    summary = _run(raw, "realtime", run_dir, progress)
+    out = _run_figures(summary)
+    timing = out["command_timing"]
+    out["late_or_missing_fraction"] = timing.get("late_or_missing_fraction")
+    out["period_p50_us"] = timing.get("period_p50_us")
+    out["period_p99_us"] = timing.get("period_p99_us")
+    out["baseline_sleep_loop"] = summary.get("baseline_sleep_loop")
+    out["hardware_final"] = summary.get("hardware_final")
+    out["machine"] = machine_figures()
+    return _json_ready(out)
+
+
+def _main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(description="one side of the rclpy ping-pong baseline")
+    parser.add_argument("command", choices=["pingpong"])
+    parser.add_argument("role", choices=["ping", "echo"])
+    parser.add_argument("--duration", type=float, default=3.0, help="measured time [s] (ping)")
+    parser.add_argument("--ready-timeout", type=float, default=30.0, help="deadline for matching [s]")
+    args = parser.parse_args(argv)
+    return _pingpong_main(args.role, args.duration, args.ready_timeout)
+
+
+if __name__ == "__main__":
+    sys.exit(_main())
