@@ -28,6 +28,8 @@ class ProgressBar:
 
     def update(self, value: float, note: str = "") -> None:
         """Show ``value`` of ``total``; redraws at most every ``min_interval_s``."""
+        if self._done:
+            return
         now = time.monotonic()
         final = value >= self.total
         if not final and now - self._last < self.min_interval_s:

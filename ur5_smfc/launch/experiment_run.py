@@ -10,8 +10,10 @@
 3. reserves a ROS domain of the run's own, starts ``bag_recorder``, ``ur5_hardware``,
    ``smfc_controller``, ``ekf_ik`` and ``trajectory_publisher``, each its own process
    started from its installed executable with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``;
-4. waits (with deadlines) until every node is discovered and every topic connected, lets
-   discovery settle, then starts time with ``/ur5_hardware/start``;
+4. waits (with deadlines) until every node is discovered, every topic connected in the
+   graph, and every node reports (``<node>: connections`` on /diagnostics) that its
+   publishers and subscriptions have matched their peers, so that no reliable message of
+   the first step can be lost; then starts time with ``/ur5_hardware/start``;
 5. shows progress from ``/clock`` (lockstep) or the wall clock, watching every process: a
    node that dies ends the run with its name and exit status, the others stopped, the bag
    kept;
@@ -46,7 +48,7 @@ from ur5_smfc.launch.environment import DomainLease, acquire_domain
 from ur5_smfc.launch.process import NodeProcess, write_params_file
 from ur5_smfc.launch.readiness import ReadinessProbe
 
-__all__ = ["NODES", "RunError", "RunOptions", "node_parameters", "run_experiment"]
+__all__ = ["NODES", "RunError", "RunOptions", "expected_connections", "node_parameters", "run_experiment"]
 
 #: (executable, node name), in start order; stopped in reverse, the recorder last.
 NODES: tuple[tuple[str, str], ...] = (
@@ -73,7 +75,7 @@ class RunOptions:
         law: control law overriding the experiment's (None: keep it).
         prefix: ament install prefix holding ``lib/ur5_smfc/<node>`` (None: the venv's bin).
         ready_timeout_s: deadline for discovery and connection [s].
-        settle_s: wait after the graph is connected, for endpoint matching [s].
+        settle_s: wait after every node reported its endpoints matched [s].
         run_timeout_factor: the run may take this many times the simulated duration, plus
             ``run_timeout_extra_s``, before it is declared stuck.
         run_timeout_extra_s: see above [s].
@@ -85,7 +87,7 @@ class RunOptions:
     law: str | None = None
     prefix: Path | None = None
     ready_timeout_s: float = 30.0
-    settle_s: float = 0.5
+    settle_s: float = 0.2
     run_timeout_factor: float = 20.0
     run_timeout_extra_s: float = 60.0
     stop_timeout_s: float = 10.0
@@ -171,8 +173,23 @@ def _start_time(probe: ReadinessProbe, deadline_s: float, watch: list[NodeProces
         raise RunError(f"/ur5_hardware/start refused: {getattr(result, 'message', 'no answer')}")
 
 
+def expected_connections(mode: str) -> dict[str, dict[str, int]]:
+    """Matched endpoints every node must report before time starts (``<node>: connections``)."""
+    lockstep = mode == "lockstep"
+    expected = {
+        "ur5_hardware": {"pub /joint_states": 2 if lockstep else 3, "pub /tcp_pose": 1, "sub /effort_command": 1},
+        "smfc_controller": {"pub /effort_command": 2, "sub /joint_states": 1, "sub /joint_reference": 1},
+        "ekf_ik": {"pub /joint_reference": 2, "sub /cartesian_reference": 1},
+        "trajectory_publisher": {"pub /cartesian_reference": 2, ("sub /clock" if lockstep else "sub /joint_states"): 1},
+    }
+    if lockstep:
+        expected["ur5_hardware"]["pub /clock"] = 2
+    return expected
+
+
 class _HardwareWatch:
-    """Follows /clock (progress) and the hardware's diagnostics (finished, counts)."""
+    """Follows /clock (progress), the hardware's diagnostics (finished, counts) and every
+    node's matched connections."""
 
     def __init__(self, probe: ReadinessProbe) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
@@ -182,6 +199,8 @@ class _HardwareWatch:
         self.clock_ns = 0
         self.finished = False
         self.hardware: dict[str, str] = {}
+        self.timing: dict[str, str] = {}
+        self.connections: dict[str, dict[str, int]] = {}
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
         probe.node.create_subscription(Clock, "/clock", self._on_clock, qos)
         probe.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
@@ -191,10 +210,36 @@ class _HardwareWatch:
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
+            if status.name.endswith(": connections"):
+                node = status.name.split(":")[0]
+                self.connections[node] = {kv.key: int(kv.value) for kv in status.values if kv.value.isdigit()}
+            if status.name == "ur5_hardware: timing":
+                self.timing = {kv.key: kv.value for kv in status.values}
             if status.name == "ur5_hardware: state":
                 self.hardware = {kv.key: kv.value for kv in status.values}
-                if status.message == "finished":
+                if self.hardware.get("finished") == "true":
                     self.finished = True
+
+
+def _command_timing(hardware: Mapping[str, str], steps: int) -> dict[str, Any]:
+    """Late and missing commands as counts and fractions of the steps, from the hardware's
+    last diagnostics."""
+    def number(key: str) -> float:
+        try:
+            return float(hardware.get(key, "nan"))
+        except ValueError:
+            return math.nan
+
+    late, missing = number("late_commands"), number("missing_commands")
+    return {
+        "late_commands": late,
+        "missing_commands": missing,
+        "late_or_missing_fraction": (late + missing) / steps if steps else math.nan,
+        "latency_p50_us": number("latency_p50_us"),
+        "latency_p99_us": number("latency_p99_us"),
+        "period_p50_us": number("period_p50_us"),
+        "period_p99_us": number("period_p99_us"),
+    }
 
 
 def run_experiment(
@@ -248,15 +293,30 @@ def run_experiment(
                 t_ready = time.monotonic()
                 probe.wait_for_nodes([n for _, n in NODES], timeout_s=options.ready_timeout_s, watch=processes)
                 topics = {
-                    "/joint_states": (1, 2), "/effort_command": (1, 2), "/cartesian_reference": (1, 2),
+                    "/effort_command": (1, 2), "/cartesian_reference": (1, 2),
                     "/joint_reference": (1, 2), "/tcp_pose": (1, 1), "/diagnostics": (3, 1),
+                    "/joint_states": (1, 2 if options.mode == "lockstep" else 3),
                 }
                 if options.mode == "lockstep":
                     topics["/clock"] = (1, 2)
                 probe.wait_for_topics(topics, timeout_s=options.ready_timeout_s, watch=processes)
+                watch = _HardwareWatch(probe)
+                expected = expected_connections(options.mode)
+
+                def unmatched() -> list[str]:
+                    return [
+                        f"{node} {key} ({watch.connections.get(node, {}).get(key, 0)}/{count})"
+                        for node, keys in expected.items()
+                        for key, count in keys.items()
+                        if watch.connections.get(node, {}).get(key, 0) < count
+                    ]
+
+                probe.spin_until(
+                    lambda: not unmatched(), timeout_s=options.ready_timeout_s, what="endpoints not matched",
+                    missing=unmatched, watch=processes,
+                )
                 probe.spin_for(options.settle_s)
                 summary["ready_s"] = time.monotonic() - t_ready
-                watch = _HardwareWatch(probe)
                 if options.mode == "realtime":
                     baseline = _baseline_loop(config.duration_s, config.dt_s)
                 _start_time(probe, options.ready_timeout_s, processes)
@@ -284,6 +344,8 @@ def run_experiment(
                 summary["wall_time_s"] = wall
                 summary["real_time_factor"] = config.duration_s / wall if wall > 0 else math.inf
                 summary["hardware_final"] = watch.hardware
+                probe.spin_for(2.5 * options.diagnostics_period_s)  # the last timing report
+                summary["command_timing"] = _command_timing({**watch.timing, **watch.hardware}, config.steps)
                 probe.spin_for(0.5)  # let the last messages reach the recorder
         except Ur5SmfcError as err:
             failure = str(err)
@@ -297,6 +359,8 @@ def run_experiment(
                 recorder = processes[0]
                 exit_codes[recorder.label] = recorder.stop(options.stop_timeout_s) if recorder.is_alive() else recorder.returncode
             summary["exit_codes"] = exit_codes
+            summary["pids"] = {p.label: p.pid for p in processes}
+            summary["executables"] = {p.label: str(p.executable) for p in processes}
             summary["peak_rss_mb"] = {p.label: p.peak_rss_mb for p in processes}
             if baseline is not None:
                 try:

@@ -9,9 +9,10 @@ factor drawn once in [1 - e, 1 + e] from a seed), one pure step per state.
 - lockstep: the command for state k is computed once both the state and the reference
   stamped k are held (whichever comes last triggers it); states and references are
   consumed in stamp order.
-- real time: each state is answered at once with the newest reference. If that reference
-  is older than ``max_reference_age_s`` (or none came yet), or the state itself is older
-  than ``max_state_age_s`` by the node clock, the controller holds safely instead:
+- real time: each state is answered at once, with the reference of its own stamp when it
+  came already, else the newest older one (counted as a late reference). If that
+  reference is older than ``max_reference_age_s`` (or none came yet), or the state itself
+  is older than ``max_state_age_s`` by the node clock, the controller holds safely instead:
   tau = G_n(q) - ``hold_damping_nm_s_rad`` qd (gravity compensation with damping, no
   tracking, adaptation frozen), and reports it.
 
@@ -38,9 +39,9 @@ from ur5_smfc.nodes.conversions import (
     joint_reference_from_message,
     joint_state_arrays,
 )
-from ur5_smfc.nodes.diagnostics import OK, WARN, Status, diagnostic_array
+from ur5_smfc.nodes.diagnostics import OK, WARN, Status, connection_status, diagnostic_array
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
-from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, stream_qos
+from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, REFERENCE_QOS, stream_qos
 from ur5_smfc.nodes.runtime import run_node, wall_timer
 
 __all__ = ["LAWS", "SmfcController", "main"]
@@ -80,13 +81,12 @@ class SmfcController(Node):
         qos = stream_qos(self.lockstep)
         self.pub = self.create_publisher(JointState, "effort_command", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, "joint_states", self._on_state, qos)
-        self.create_subscription(JointTrajectory, "joint_reference", self._on_reference, qos)
+        self.sub_state = self.create_subscription(JointState, "joint_states", self._on_state, qos)
+        self.sub_reference = self.create_subscription(JointTrajectory, "joint_reference", self._on_reference, REFERENCE_QOS)
         wall_timer(self, diag_period, self._publish_diagnostics)
         self.states: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.references: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self.latest_reference: tuple[int, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
-        self.counts = {"commands": 0, "holds": 0, "rejected_inputs": 0, "waited_for_reference": 0}
+        self.counts = {"commands": 0, "holds": 0, "rejected_inputs": 0, "waited_for_reference": 0, "late_references": 0}
         self.last_issue = ""
         self.get_logger().info(f"{law} controller ready ({'lockstep' if self.lockstep else 'real time'})")
 
@@ -120,11 +120,21 @@ class SmfcController(Node):
             self._answer_ready(stamp)
             return
         age_state = (self.get_clock().now().nanoseconds - stamp) * 1e-9
-        ref = self.latest_reference
-        if ref is None or (stamp - ref[0]) * 1e-9 > self.max_reference_age_s or age_state > self.max_state_age_s:
-            self._hold(stamp, q, qd, "no reference" if ref is None else "stale reference or state")
+        if age_state > self.max_state_age_s:
+            self._hold(stamp, q, qd, f"stale state ({age_state * 1e3:.1f} ms old)")
             return
-        self._command(stamp, q, qd, ref[1])
+        ref = self.references.get(stamp)
+        if ref is None:
+            older = [k for k in self.references if k < stamp]
+            if not older or (stamp - max(older)) * 1e-9 > self.max_reference_age_s:
+                self._hold(stamp, q, qd, "no reference" if not older else "stale reference")
+                return
+            self.counts["late_references"] += 1
+            ref = self.references[max(older)]
+        for old in [k for k in self.references if k < stamp]:
+            if (stamp - old) * 1e-9 > self.max_reference_age_s:
+                del self.references[old]
+        self._command(stamp, q, qd, ref)
 
     def _on_reference(self, msg: JointTrajectory) -> None:
         try:
@@ -136,11 +146,9 @@ class SmfcController(Node):
         if not all(np.all(np.isfinite(x)) for x in ref):
             self._bad_input("joint reference", ValueError("non-finite values"))
             return
+        self.references[stamp] = ref
         if self.lockstep:
-            self.references[stamp] = ref
             self._answer_ready(stamp)
-        else:
-            self.latest_reference = (stamp, ref)
 
     def _answer_ready(self, stamp: int) -> None:
         if stamp in self.states and stamp in self.references:
@@ -169,7 +177,10 @@ class SmfcController(Node):
         self.pub_diag.publish(
             diagnostic_array(
                 self.get_clock().now().to_msg(),
-                [Status("smfc_controller: law", "smfc_controller", level, self.last_issue or "ok", values)],
+                [
+                    Status("smfc_controller: law", "smfc_controller", level, self.last_issue or "ok", values),
+                    connection_status("smfc_controller", [self.pub], [self.sub_state, self.sub_reference]),
+                ],
             )
         )
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-__all__ = ["OK", "WARN", "ERROR", "Status", "diagnostic_array"]
+__all__ = ["OK", "WARN", "ERROR", "Status", "diagnostic_array", "connection_status"]
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
@@ -47,3 +47,19 @@ def diagnostic_array(stamp: Time, statuses: Sequence[Status]) -> DiagnosticArray
         out.values = [KeyValue(key=k, value=_text(v)) for k, v in st.values.items()]
         msg.status.append(out)
     return msg
+
+
+def connection_status(node_name: str, publishers: Sequence[object], subscriptions: Sequence[object]) -> Status:
+    """``<node>: connections``: matched endpoints of each of the node's streams.
+
+    Keys ``pub <topic>`` (matched subscriptions of a publisher) and ``sub <topic>`` (matched
+    publishers of a subscription). Matching, unlike graph discovery, means that a reliable
+    message published now will reach the other side, so the orchestrator starts time only
+    once every expected count is reached.
+    """
+    values: dict[str, object] = {}
+    for pub in publishers:
+        values[f"pub {pub.topic_name}"] = pub.get_subscription_count()
+    for sub in subscriptions:
+        values[f"sub {sub.topic_name}"] = sub.get_publisher_count()
+    return Status(f"{node_name}: connections", node_name, OK, "matched endpoints", values)

@@ -29,9 +29,9 @@ from ur5_smfc.core.model import Ur5Model
 from ur5_smfc.core.reference_stream import ReferenceStream
 from ur5_smfc.core.timing import DurationStats
 from ur5_smfc.nodes.conversions import joint_reference_message, pose_from_message
-from ur5_smfc.nodes.diagnostics import OK, WARN, Status, diagnostic_array
+from ur5_smfc.nodes.diagnostics import OK, WARN, Status, connection_status, diagnostic_array
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
-from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, stream_qos
+from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, REFERENCE_QOS
 from ur5_smfc.nodes.runtime import run_node, wall_timer
 
 __all__ = ["EkfIkNode", "main"]
@@ -50,10 +50,9 @@ class EkfIkNode(Node):
         ik, seed = ik_from_config(section(self, "ik"), model)
         self.stream = ReferenceStream(ik, self.dt_s, seed)
         self.state = self.stream.initial_state()
-        qos = stream_qos(self.lockstep)
-        self.pub = self.create_publisher(JointTrajectory, "joint_reference", qos)
+        self.pub = self.create_publisher(JointTrajectory, "joint_reference", REFERENCE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self.create_subscription(PoseStamped, "cartesian_reference", self._on_pose, qos)
+        self.sub_pose = self.create_subscription(PoseStamped, "cartesian_reference", self._on_pose, REFERENCE_QOS)
         wall_timer(self, diag_period, self._publish_diagnostics)
         self.solved = 0
         self.start_failures = 0
@@ -107,7 +106,13 @@ class EkfIkNode(Node):
         level = WARN if self.state.consecutive_failures or self.start_failures else OK
         message = "holding last valid reference" if self.state.consecutive_failures else "ok"
         self.pub_diag.publish(
-            diagnostic_array(self.get_clock().now().to_msg(), [Status("ekf_ik: solver", "ekf_ik", level, message, values)])
+            diagnostic_array(
+                self.get_clock().now().to_msg(),
+                [
+                    Status("ekf_ik: solver", "ekf_ik", level, message, values),
+                    connection_status("ekf_ik", [self.pub], [self.sub_pose]),
+                ],
+            )
         )
 
 

@@ -17,7 +17,8 @@ Time modes (``use_sim_time``):
 - **real time** (``use_sim_time: false``): a wall-clock timer of period ``dt_s`` integrates
   with the newest valid command (zero-order hold), counting commands that answer an older
   state (late) and periods with no new command (missing), with period and latency
-  statistics on ``/diagnostics``.
+  statistics on ``/diagnostics``. State k is stamped t0 + k dt (t0: the wall time of the
+  start), its nominal time, so that references and commands can be matched to it.
 
 Safety, as on the real controller: a command with NaN/inf, the wrong length or unknown
 joint names is rejected (counted, never applied); torques are clipped to the limits (150,
@@ -55,7 +56,7 @@ from ur5_smfc.nodes.conversions import (
     ns_to_stamp,
     pose_message,
 )
-from ur5_smfc.nodes.diagnostics import ERROR, OK, WARN, Status, diagnostic_array
+from ur5_smfc.nodes.diagnostics import ERROR, OK, WARN, Status, connection_status, diagnostic_array
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
 from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, LOCKSTEP_QOS, TCP_POSE_QOS, stream_qos
 from ur5_smfc.nodes.runtime import run_node, wall_timer
@@ -101,14 +102,17 @@ class Ur5Hardware(Node):
         self.pub_tcp = self.create_publisher(PoseStamped, "tcp_pose", TCP_POSE_QOS)
         self.pub_clock = self.create_publisher(Clock, "/clock", LOCKSTEP_QOS) if self.lockstep else None
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self.create_subscription(JointState, "effort_command", self._on_effort_command, qos)
-        self.create_subscription(Float64MultiArray, "forward_effort_controller/commands", self._on_forward_command, qos)
+        self.sub_effort = self.create_subscription(JointState, "effort_command", self._on_effort_command, qos)
+        self.sub_forward = self.create_subscription(
+            Float64MultiArray, "forward_effort_controller/commands", self._on_forward_command, qos
+        )
         self.create_service(Trigger, "~/start", self._srv_start)
         self.create_service(Trigger, "~/stop", self._srv_stop)
         self.create_service(Trigger, "~/reset", self._srv_reset)
         wall_timer(self, diag_period, self._publish_diagnostics)
 
         self.k = 0
+        self.t0_ns = 0
         self.running = False
         self.done = False
         self.protective_stop = ""
@@ -118,7 +122,7 @@ class Ur5Hardware(Node):
         self.pending: tuple[int, np.ndarray] | None = None
         self.counts = {
             "steps": 0, "commands": 0, "rejected_commands": 0, "stale_commands": 0, "late_commands": 0,
-            "missing_commands": 0, "held_steps": 0, "saturated_steps": 0, "position_limit_hits": 0,
+            "missing_commands": 0, "held_steps": 0, "saturated_steps": 0, "position_limit_hits": 0, "overrun_periods": 0,
         }
         self.last_rejection = ""
         self.period_stats = DurationStats()
@@ -161,6 +165,7 @@ class Ur5Hardware(Node):
 
     def _start(self) -> None:
         self.running = True
+        self.t0_ns = 0 if self.lockstep else self.get_clock().now().nanoseconds
         if self.lockstep:
             self._publish_state()
         else:
@@ -170,9 +175,10 @@ class Ur5Hardware(Node):
 
     # -- state out -----------------------------------------------------------------------
     def _stamp_ns(self) -> int:
-        if self.lockstep:
-            return self.k * self.dt_ns
-        return self.get_clock().now().nanoseconds
+        """Step k's stamp: k dt in lockstep; t0 + k dt in real time (t0: the wall time of the
+        start), the nominal time of the simulated state, so that states, references and
+        commands of one step share one stamp in both modes."""
+        return self.t0_ns + self.k * self.dt_ns
 
     def _publish_state(self) -> None:
         stamp_ns = self._stamp_ns()
@@ -293,9 +299,18 @@ class Ur5Hardware(Node):
         self._publish_state()
 
     def _realtime_tick(self) -> None:
+        """Advance to the step the wall clock has reached: time passes whether or not the
+        computer keeps up, so after a late tick the missed periods are integrated too, with
+        the command held (each counted as missing), and state stamps stay within a period
+        of the wall clock."""
+        if not self.running:
+            if self._rt_timer is not None:
+                self._rt_timer.cancel()
+            return
         now = time.perf_counter()
         self.period_stats.add(now - self._last_tick)
         self._last_tick = now
+        target = (self.get_clock().now().nanoseconds - self.t0_ns) // self.dt_ns
         pending, self.pending = self.pending, None
         if pending is None:
             self.counts["missing_commands"] += 1
@@ -304,6 +319,10 @@ class Ur5Hardware(Node):
             if pending[0] != getattr(self, "current_stamp_ns", -1):
                 self.counts["late_commands"] += 1
             self._integrate(pending[1])
+        while self.k < target and not (self.max_steps and self.k >= self.max_steps):
+            self.counts["missing_commands"] += 1
+            self.counts["overrun_periods"] += 1
+            self._integrate(None)
         self._after_step()
 
     # -- services --------------------------------------------------------------------------
@@ -348,6 +367,7 @@ class Ur5Hardware(Node):
                     self.protective_stop or ("running" if self.running else ("finished" if self.done else "waiting")),
                     {
                         "step": self.k,
+                        "finished": self.done,
                         "mode": "lockstep" if self.lockstep else "realtime",
                         "protective_stop": bool(self.protective_stop),
                         "last_rejection": self.last_rejection,
@@ -355,6 +375,11 @@ class Ur5Hardware(Node):
                     },
                 ),
                 Status("ur5_hardware: timing", "ur5_sim", OK, "statistics in microseconds", timing),
+                connection_status(
+                    "ur5_hardware",
+                    [p for p in (self.pub_state, self.pub_tcp, self.pub_clock) if p is not None],
+                    [self.sub_effort, self.sub_forward],
+                ),
             ],
         )
         self.pub_diag.publish(msg)

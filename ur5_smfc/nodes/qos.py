@@ -12,6 +12,10 @@
   keep-last history. A real controller wants the newest sample: when a reader falls
   behind, old states and commands are worth nothing, so a depth of a few samples bounds
   the latency instead of queueing seconds of history.
+- :data:`REFERENCE_QOS` (cartesian_reference, joint_reference, both modes): like
+  lockstep. The references are produced ahead of time, so nothing is gained by dropping
+  old ones, and the joint reference's velocity and acceleration are differences of
+  consecutive IK solutions one period apart: every reference must arrive.
 - :data:`DIAGNOSTICS_QOS`: reliable, keep-last 10, as diagnostic_updater publishes.
 - :data:`TCP_POSE_QOS`: like the lockstep streams (the bag holds every sample).
 """
@@ -20,7 +24,7 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["LOCKSTEP_QOS", "REALTIME_QOS", "DIAGNOSTICS_QOS", "TCP_POSE_QOS", "stream_qos"]
+__all__ = ["LOCKSTEP_QOS", "REALTIME_QOS", "REFERENCE_QOS", "DIAGNOSTICS_QOS", "TCP_POSE_QOS", "stream_qos"]
 
 LOCKSTEP_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_ALL,
@@ -43,6 +47,7 @@ DIAGNOSTICS_QOS = QoSProfile(
 )
 
 TCP_POSE_QOS = LOCKSTEP_QOS
+REFERENCE_QOS = LOCKSTEP_QOS
 
 
 def stream_qos(lockstep: bool) -> QoSProfile:

@@ -7,8 +7,10 @@ default: the paper's trajectory 2 with radius 0.1 m), ``lead_steps``, ``frame_id
   order, every pose up to step k + ``lead_steps`` (the first burst at step 0), stamped
   j dt with the pose at t_j = j dt. Staying a bounded number of steps ahead keeps the IK
   node busy while the controller and the arm exchange the current step, without flooding.
-- real time: a wall timer of period ``dt_s`` publishes the pose of step j at each tick,
-  stamped with the node clock.
+- real time: time starts with the arm's: the first ``joint_states`` message gives t0 (its
+  stamp, the arm's step 0); then a wall timer of period ``dt_s`` publishes, in order, every
+  pose whose stamp t0 + j dt is at most ``lead_steps`` periods ahead of the wall clock, so
+  the IK node has every reference ready, stamped as the arm's state of the same step.
 
 After the last pose (t = duration) nothing more is published.
 """
@@ -17,16 +19,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
 from ur5_smfc.core.experiment import dt_from_config, n_steps
 from ur5_smfc.core.simulation import step_time_s
 from ur5_smfc.core.trajectory import trajectory_from_config
 from ur5_smfc.nodes.conversions import pose_message, stamp_to_ns
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
-from ur5_smfc.nodes.qos import LOCKSTEP_QOS, stream_qos
+from ur5_smfc.nodes.diagnostics import OK, Status, connection_status, diagnostic_array
+from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, LOCKSTEP_QOS, REFERENCE_QOS, stream_qos
 from ur5_smfc.nodes.runtime import run_node, wall_timer
 
 __all__ = ["DEFAULT_TRAJECTORY", "TrajectoryPublisher", "main"]
@@ -52,11 +57,15 @@ class TrajectoryPublisher(Node):
         self.trajectory = trajectory_from_config(config)
         self.steps = n_steps(self.trajectory.duration_s, self.dt_s)
         self.next_step = 0
-        self.pub = self.create_publisher(PoseStamped, "cartesian_reference", stream_qos(self.lockstep))
+        self.pub = self.create_publisher(PoseStamped, "cartesian_reference", REFERENCE_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
+        diag_period = declare(self, "diagnostics_period_s", 1.0, "wall period of /diagnostics [s]", 0.01, 60.0)
+        wall_timer(self, diag_period, self._publish_diagnostics)
         if self.lockstep:
-            self.create_subscription(Clock, "/clock", self._on_clock, LOCKSTEP_QOS)
+            self._input = self.create_subscription(Clock, "/clock", self._on_clock, LOCKSTEP_QOS)
         else:
-            wall_timer(self, self.dt_s, self._tick)
+            self._timer = None
+            self._input = self.create_subscription(JointState, "joint_states", self._on_first_state, stream_qos(False))
         self.get_logger().info(
             f"{config.get('kind')} trajectory, {self.trajectory.duration_s:.3f} s = {self.steps} steps, "
             f"{'lockstep' if self.lockstep else 'real time'}"
@@ -71,6 +80,18 @@ class TrajectoryPublisher(Node):
         """Log how far it got."""
         self.get_logger().info(f"published {self.next_step} of {self.steps} poses")
 
+    def _publish_diagnostics(self) -> None:
+        values = {"published": self.next_step, "steps": self.steps, "duration_s": self.trajectory.duration_s}
+        self.pub_diag.publish(
+            diagnostic_array(
+                self.get_clock().now().to_msg(),
+                [
+                    Status("trajectory_publisher: reference", "trajectory_publisher", OK, "ok", values),
+                    connection_status("trajectory_publisher", [self.pub], [self._input]),
+                ],
+            )
+        )
+
     def _publish(self, k: int, stamp_ns: int) -> None:
         pose = self.trajectory.pose(step_time_s(k, self.dt_s))
         self.pub.publish(pose_message(stamp_ns, pose, self.frame_id))
@@ -82,9 +103,16 @@ class TrajectoryPublisher(Node):
             self._publish(self.next_step, self.next_step * self.dt_ns)
             self.next_step += 1
 
+    def _on_first_state(self, msg: JointState) -> None:
+        if self._timer is None:
+            self.t0_ns = stamp_to_ns(msg.header.stamp)
+            self._timer = wall_timer(self, self.dt_s, self._tick)
+            self._tick()
+
     def _tick(self) -> None:
-        if self.next_step < self.steps:
-            self._publish(self.next_step, self.get_clock().now().nanoseconds)
+        horizon_ns = self.get_clock().now().nanoseconds + self.lead_steps * self.dt_ns
+        while self.next_step < self.steps and self.t0_ns + self.next_step * self.dt_ns <= horizon_ns:
+            self._publish(self.next_step, self.t0_ns + self.next_step * self.dt_ns)
             self.next_step += 1
 
 

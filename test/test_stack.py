@@ -1,0 +1,90 @@
+"""The ROS 2 stack end to end: five node processes in lockstep reproduce the in-process run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ur5_smfc.bag.reader import BagReader
+from ur5_smfc.core.errors import InfeasibleTrajectoryError
+from ur5_smfc.core.experiment import experiment_from_dict
+from ur5_smfc.core.simulation import simulate
+from ur5_smfc.launch.experiment_run import RunOptions, run_experiment
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+SHORT = {"name": "short", "trajectory": {"kind": "paper_2", "radius_m": 0.1, "duration_s": 0.3}}
+
+
+@pytest.fixture(scope="module")
+def lockstep_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """One short lockstep run through all five nodes, shared by the tests below."""
+    out = tmp_path_factory.mktemp("lockstep")
+    summary = run_experiment(experiment_from_dict(SHORT), out, RunOptions(mode="lockstep"))
+    return out, summary
+
+
+def test_lockstep_reproduces_the_in_process_simulation(lockstep_run: tuple[Path, dict]) -> None:
+    out, summary = lockstep_run
+    reference = simulate(experiment_from_dict(SHORT))
+    with BagReader(out / "bag") as bag:
+        states = bag.joint_states()
+    assert states.position.shape == reference.q.shape == (301, 6)
+    np.testing.assert_array_equal(states.stamp_ns, np.arange(301) * 1_000_000)
+    assert np.max(np.abs(states.position - reference.q)) <= 1e-9
+    assert np.max(np.abs(states.velocity - reference.qd)) <= 1e-9
+    metrics = reference.metrics()
+    assert summary["E_p"] == pytest.approx(metrics.position_error_m, abs=1e-9)
+    assert summary["E_o"] == pytest.approx(metrics.orientation_error, abs=1e-9)
+    assert json.loads((out / "summary.json").read_text())["E_p"] == summary["E_p"]
+
+
+def test_five_separate_processes_exit_cleanly(lockstep_run: tuple[Path, dict]) -> None:
+    _, summary = lockstep_run
+    assert set(summary["pids"]) == {"bag_recorder", "ur5_hardware", "smfc_controller", "ekf_ik", "trajectory_publisher"}
+    assert len(set(summary["pids"].values())) == 5
+    assert all(code == 0 for code in summary["exit_codes"].values()), summary["exit_codes"]
+    assert all(0 < rss < 200 for rss in summary["peak_rss_mb"].values()), summary["peak_rss_mb"]
+    assert summary["failure"] is None
+
+
+def test_bag_holds_every_message_and_opens_with_both_readers(lockstep_run: tuple[Path, dict]) -> None:
+    out, summary = lockstep_run
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([out / "bag"]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    steps = summary["steps_planned"]
+    for topic in ("/joint_states", "/effort_command", "/cartesian_reference", "/joint_reference", "/tcp_pose"):
+        assert counts[topic] == steps, (topic, counts)
+    assert counts["/clock"] == (steps + 9) // 10  # /clock every 10 steps
+    assert counts["/diagnostics"] > 0
+    mcap_counts: dict[str, int] = {}
+    with open(next((out / "bag").glob("*.mcap")), "rb") as f:
+        for _, channel, _ in make_reader(f).iter_messages():
+            mcap_counts[channel.topic] = mcap_counts.get(channel.topic, 0) + 1
+    assert mcap_counts == {k: v for k, v in counts.items() if v}
+    hardware = summary["hardware_final"]
+    assert hardware["commands"] == str(steps) and hardware["missing_commands"] == "0"
+
+
+def test_realtime_run_reports_timing_next_to_a_baseline(tmp_path: Path) -> None:
+    config = experiment_from_dict({**SHORT, "trajectory": {**SHORT["trajectory"], "duration_s": 0.5}})
+    summary = run_experiment(config, tmp_path, RunOptions(mode="realtime"))
+    timing = summary["command_timing"]
+    assert 0.0 <= timing["late_or_missing_fraction"] <= 1.0
+    assert timing["latency_p50_us"] > 0 and timing["latency_p99_us"] >= timing["latency_p50_us"]
+    baseline = summary["baseline_sleep_loop"]
+    assert baseline["periods"] == 500 and 0.0 <= baseline["missed_fraction"] <= 1.0
+    assert summary["metrics"]["steps"]["samples"] > 0  # steps without a command are not joined
+
+
+def test_printed_trajectory_2_is_refused_before_anything_starts(tmp_path: Path) -> None:
+    config = experiment_from_dict({"trajectory": {"kind": "paper_2", "radius_m": 1.0, "duration_s": 1.0}})
+    with pytest.raises(InfeasibleTrajectoryError, match="out of reach"):
+        run_experiment(config, tmp_path, RunOptions())
+    assert not (tmp_path / "bag").exists() and not (tmp_path / "logs").exists()
