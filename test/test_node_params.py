@@ -27,12 +27,12 @@ def test_config_file_is_the_default_experiment(tmp_path: Path) -> None:
 def test_rcl_reads_every_node_section() -> None:
     path = str(ROOT / "config" / "ur5_smfc.yaml")
     shared = parameter_dict_from_yaml_file(path, target_nodes=["/**"])
-    assert shared["use_sim_time"].bool_value is True and shared["dt_s"].double_value == 0.001
+    assert shared["use_sim_time"].value.bool_value is True and shared["dt_s"].value.double_value == 0.001
     for node in ("ur5_hardware", "trajectory_publisher", "ekf_ik", "smfc_controller", "bag_recorder"):
         assert parameter_dict_from_yaml_file(path, target_nodes=[node])
     controller = parameter_dict_from_yaml_file(path, target_nodes=["smfc_controller"])
-    assert controller["controller.law"].string_value == "smfc"
-    assert len(controller["controller.fuzzy_switching.e_centres_rad"].double_array_value) == 9
+    assert controller["controller.law"].value.string_value == "smfc"
+    assert len(controller["controller.fuzzy_switching.e_centres_rad"].value.double_array_value) == 9
 
 
 def test_bad_experiment_is_refused(tmp_path: Path) -> None:
