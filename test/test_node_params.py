@@ -6,8 +6,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
-from rclpy.parameter import parameter_dict_from_yaml_file
+
+from ur5_smfc.launch.environment import acquire_domain
+from ur5_smfc.launch.process import NodeProcess, stop_all
+from ur5_smfc.launch.readiness import ReadinessProbe
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -24,15 +28,31 @@ def test_config_file_is_the_default_experiment(tmp_path: Path) -> None:
     )
 
 
-def test_rcl_reads_every_node_section() -> None:
-    path = str(ROOT / "config" / "ur5_smfc.yaml")
-    shared = parameter_dict_from_yaml_file(path, target_nodes=["/**"])
-    assert shared["use_sim_time"].value.bool_value is True and shared["dt_s"].value.double_value == 0.001
-    for node in ("ur5_hardware", "trajectory_publisher", "ekf_ik", "smfc_controller", "bag_recorder"):
-        assert parameter_dict_from_yaml_file(path, target_nodes=[node])
-    controller = parameter_dict_from_yaml_file(path, target_nodes=["smfc_controller"])
-    assert controller["controller.law"].value.string_value == "smfc"
-    assert len(controller["controller.fuzzy_switching.e_centres_rad"].value.double_array_value) == 9
+@pytest.mark.ros
+def test_nodes_started_by_hand_with_the_file_run_the_stack(tmp_path: Path) -> None:
+    """As a user would with ros2 run: five processes, one --params-file, no orchestrator.
+    The hardware starts by itself once the controller is connected and steps in lockstep."""
+    params = ROOT / "config" / "ur5_smfc.yaml"
+    with acquire_domain() as domain:
+        procs = [
+            NodeProcess(name, domain=domain, log_dir=tmp_path, params_files=[params],
+                        parameters={"bag_path": str(tmp_path / "bag")} if name == "bag_recorder" else None)
+            for name in ("bag_recorder", "smfc_controller", "ekf_ik", "trajectory_publisher", "ur5_hardware")
+        ]
+        try:
+            for p in procs:
+                p.start()
+            with ReadinessProbe(domain) as probe:
+                probe.wait_for_nodes([p.executable.name for p in procs], timeout_s=60, watch=procs)
+                steps: list[int] = []
+                from sensor_msgs.msg import JointState
+
+                probe.node.create_subscription(JointState, "/joint_states", lambda m: steps.append(m.header.stamp.nanosec), 100)
+                probe.spin_until(lambda: len(steps) >= 200, timeout_s=60, what="200 lockstep steps", watch=procs)
+        finally:
+            codes = stop_all(reversed(procs))
+    assert all(code == 0 for code in codes.values()), codes
+    assert sorted(steps[:200]) == steps[:200]  # in order, 1 ms apart in simulated time
 
 
 def test_bad_experiment_is_refused(tmp_path: Path) -> None:
