@@ -32,11 +32,13 @@ def test_config_file_is_the_default_experiment(tmp_path: Path) -> None:
 def test_nodes_started_by_hand_with_the_file_run_the_stack(tmp_path: Path) -> None:
     """As a user would with ros2 run: five processes, one --params-file, no orchestrator.
     The hardware starts by itself once the controller is connected and steps in lockstep."""
-    params = ROOT / "config" / "ur5_smfc.yaml"
+    doc = yaml.safe_load((ROOT / "config" / "ur5_smfc.yaml").read_text())
+    doc["bag_recorder"]["ros__parameters"]["bag_path"] = str(tmp_path / "bag")  # not in the repo
+    params = tmp_path / "ur5_smfc.yaml"
+    params.write_text(yaml.safe_dump(doc))
     with acquire_domain() as domain:
         procs = [
-            NodeProcess(name, domain=domain, log_dir=tmp_path, params_files=[params],
-                        parameters={"bag_path": str(tmp_path / "bag")} if name == "bag_recorder" else None)
+            NodeProcess(name, domain=domain, log_dir=tmp_path, params_files=[params])
             for name in ("bag_recorder", "smfc_controller", "ekf_ik", "trajectory_publisher", "ur5_hardware")
         ]
         try:
@@ -53,6 +55,7 @@ def test_nodes_started_by_hand_with_the_file_run_the_stack(tmp_path: Path) -> No
             codes = stop_all(reversed(procs))
     assert all(code == 0 for code in codes.values()), codes
     assert sorted(steps[:200]) == steps[:200]  # in order, 1 ms apart in simulated time
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
 
 
 def test_bad_experiment_is_refused(tmp_path: Path) -> None:
