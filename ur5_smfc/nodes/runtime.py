@@ -13,6 +13,7 @@ status 2.
 
 from __future__ import annotations
 
+import gc
 import signal
 from collections.abc import Callable, Sequence
 from types import FrameType
@@ -94,6 +95,10 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
         node = factory()
         executor = EventsExecutor()
         executor.add_node(node)
+        # Everything built so far lives as long as the process: keep the collector from
+        # walking it again and again (gen-2 passes cost milliseconds in the 1 kHz loop).
+        gc.collect()
+        gc.freeze()
         never: Future = Future()
         while stop.count == 0 and rclpy.ok() and not getattr(node, "finished", False):
             executor.spin_until_future_complete(never, timeout_sec=_SPIN_SLICE_S)
