@@ -178,7 +178,8 @@ def log_spaced_sets(
         zero_width_ratio: sigma_0 = zero_width_ratio c_1 for the zero set (> 0).
 
     Returns:
-        (centres, widths), each of length 2 sets_per_side + 1, centres increasing.
+        (centres, widths), each of length 2 sets_per_side + 1, centres increasing, each
+        rounded to 12 significant digits.
     """
     if isinstance(sets_per_side, bool) or not isinstance(sets_per_side, (int, np.integer)) or not (
         1 <= sets_per_side <= (MAX_SETS_PER_INPUT - 1) // 2
@@ -199,7 +200,15 @@ def log_spaced_sets(
         pos = float(smallest) * (float(largest) / float(smallest)) ** (np.arange(sets_per_side) / (sets_per_side - 1))
     centres = np.concatenate([-pos[::-1], [0.0], pos])
     widths = np.concatenate([width_ratio * pos[::-1], [zero_width_ratio * float(smallest)], width_ratio * pos])
-    return tuple(float(c) for c in centres), tuple(float(w) for w in widths)
+    return tuple(_decimal(c) for c in centres), tuple(_decimal(w) for w in widths)
+
+
+def _decimal(x: float) -> float:
+    """``x`` rounded to 12 significant digits: the powers and products above leave round-off
+    in the last bits (1e-5 * 1000^(1/3) = 9.999999999999999e-05); rounding makes the default
+    sets the short decimals (1e-4, 4e-5) that a parameter file writes out, so a partition
+    written out in a YAML file is exactly the default one."""
+    return float(f"{float(x):.12g}")
 
 
 def default_partition(lambda_: float = 50.0) -> FuzzyPartition:
