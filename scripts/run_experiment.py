@@ -49,10 +49,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep", help="time mode")
     parser.add_argument("--law", choices=("smfc", "smc", "pd"), default=None, help="override the control law")
     parser.add_argument("--prefix", type=Path, default=None, help="ament install prefix with lib/ur5_smfc/<node>")
+    parser.add_argument("--pin-cpus", action=argparse.BooleanOptionalAction, default=True,
+                        help="control loop (hardware, controller) on the first CPU, the other nodes on the rest")
     args = parser.parse_args(argv)
     try:
         config = load_experiment(args.config)
-        options = RunOptions(mode=args.mode, law=args.law, prefix=args.prefix)
+        options = RunOptions(mode=args.mode, law=args.law, prefix=args.prefix, pin_cpus=args.pin_cpus)
     except ConfigurationError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

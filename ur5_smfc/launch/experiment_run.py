@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 import time
@@ -81,6 +82,8 @@ class RunOptions:
         run_timeout_extra_s: see above [s].
         stop_timeout_s: per-signal deadline when stopping a node [s].
         diagnostics_period_s: wall period of the nodes' /diagnostics [s].
+        pin_cpus: give the control loop (ur5_hardware, smfc_controller, which take turns
+            in lockstep) the first CPU and the other nodes the rest (needs 2 CPUs or more).
     """
 
     mode: str = "lockstep"
@@ -92,6 +95,7 @@ class RunOptions:
     run_timeout_extra_s: float = 60.0
     stop_timeout_s: float = 10.0
     diagnostics_period_s: float = 0.5
+    pin_cpus: bool = True
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
@@ -171,6 +175,15 @@ def _start_time(probe: ReadinessProbe, deadline_s: float, watch: list[NodeProces
     result = future.result()
     if result is None or not result.success:
         raise RunError(f"/ur5_hardware/start refused: {getattr(result, 'message', 'no answer')}")
+
+
+def _cpu_plan(pin: bool) -> dict[str, set[int]]:
+    """node -> CPUs: the control loop on the first allowed CPU, the rest on the others."""
+    allowed = sorted(os.sched_getaffinity(0))
+    if not pin or len(allowed) < 2:
+        return {}
+    loop, rest = {allowed[0]}, set(allowed[1:])
+    return {name: (loop if name in ("ur5_hardware", "smfc_controller") else rest) for _, name in NODES}
 
 
 def expected_connections(mode: str) -> dict[str, dict[str, int]]:
@@ -282,11 +295,12 @@ def run_experiment(
     with acquire_domain() as domain:
         summary["ros_domain_id"] = domain.domain_id
         try:
+            cpus = _cpu_plan(options.pin_cpus)
             for executable, name in NODES:
                 processes.append(
                     NodeProcess(
                         executable, domain=domain, log_dir=log_dir, node_name=name,
-                        params_files=[params_file], prefix=options.prefix,
+                        params_files=[params_file], prefix=options.prefix, cpus=cpus.get(name),
                     ).start()
                 )
             with ReadinessProbe(domain) as probe:

@@ -177,6 +177,7 @@ class NodeProcess:
         args: arguments placed before ``--ros-args``.
         prefix: install prefix holding ``lib/ur5_smfc/<executable>``.
         extra_env: additional environment variables (not the isolation ones).
+        cpus: CPUs the process (and every thread it starts) may run on; None: any.
     """
 
     def __init__(
@@ -195,8 +196,10 @@ class NodeProcess:
         args: Sequence[str] = (),
         prefix: Path | None = None,
         extra_env: Mapping[str, str] | None = None,
+        cpus: Iterable[int] | None = None,
     ) -> None:
         self.executable = resolve_executable(executable, prefix=prefix)
+        self.cpus = None if cpus is None else frozenset(int(c) for c in cpus)
         self.label = label or node_name or self.executable.name
         if not re.match(r"^[A-Za-z0-9_.-]+$", self.label):
             raise ConfigurationError("label", self.label, "letters, digits, '_', '.', '-'")
@@ -317,12 +320,17 @@ class NodeProcess:
                 env=self.env,
                 start_new_session=True,
                 pass_fds=(self.domain.fileno(),),
+                preexec_fn=None if self.cpus is None else self._pin,
             )
         except OSError as error:
             self._close_logs()
             raise ProcessStartError(f"{self.label}: cannot start {self.command[0]}: {error}") from error
         self._started_s = time.monotonic()
         return self
+
+    def _pin(self) -> None:
+        """In the child, before exec: restrict it to ``cpus`` (threads inherit it)."""
+        os.sched_setaffinity(0, self.cpus)
 
     def send_signal(self, signum: int) -> None:
         """Send ``signum`` to the process by PID (nothing if it has ended and been reaped)."""
