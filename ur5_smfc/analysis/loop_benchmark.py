@@ -296,32 +296,8 @@ def pingpong_figures(duration_s: float = 3.0, ready_timeout_s: float = 30.0) -> 
 
 # --------------------------------------------------------------------------- through ROS
 def _timing_from_summary(summary: dict[str, Any]) -> dict[str, Any]:
-    """The hardware's command timing: the summary's ``command_timing`` where present, else
-    the last values of its diagnostics (``metrics.timing``)."""
-    timing = summary.get("command_timing")
-    if timing:
-        return dict(timing)
-    diag = (summary.get("metrics") or {}).get("timing") or {}
-    hardware = summary.get("hardware_final") or {}
-    steps = summary.get("steps_planned") or 0
-
-    def number(key: str) -> float:
-        value = diag.get(key, hardware.get(key))
-        try:
-            return float(value)
-        except (TypeError, ValueError):
-            return math.nan
-
-    late, missing = number("late_commands"), number("missing_commands")
-    return {
-        "late_commands": late,
-        "missing_commands": missing,
-        "late_or_missing_fraction": (late + missing) / steps if steps else math.nan,
-        "latency_p50_us": number("latency_p50_us"),
-        "latency_p99_us": number("latency_p99_us"),
-        "period_p50_us": number("period_p50_us"),
-        "period_p99_us": number("period_p99_us"),
-    }
+    """The hardware's command timing as run_experiment summarized it."""
+    return dict(summary.get("command_timing") or {})
 
 
 def _run(
