@@ -12,7 +12,6 @@ an infeasible trajectory (nothing started), 1 when the run failed (the bag is ke
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 

@@ -525,7 +525,6 @@ class EkfIk(_SolverBase):
         super().__init__(model, options, **overrides)
         opt = self.options
         self._info0 = np.eye(N_JOINTS) / opt.initial_covariance
-        self._cov0 = np.eye(N_JOINTS) * opt.initial_covariance
         self._q_matrix = np.eye(N_JOINTS) * opt.process_noise
         self._eye = np.eye(N_JOINTS)
 
@@ -543,7 +542,7 @@ class EkfIk(_SolverBase):
         info_bound, cov_bound = opt.reset_information_bound, opt.reset_covariance_bound
         info0_trace = N_JOINTS / opt.initial_covariance
         window, ratio = opt.stall_window, opt.stall_ratio
-        info0, cov0, q_matrix, eye = self._info0, self._cov0, self._q_matrix, self._eye
+        info0, q_matrix, eye = self._info0, self._q_matrix, self._eye
         llt = self._llt
         evaluate = self._evaluate
         sqrt, sin, isfinite = math.sqrt, math.sin, math.isfinite
