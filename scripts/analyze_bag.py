@@ -12,6 +12,11 @@
         DIR/comparison.json, DIR/comparison.md   one row per bag, Table 3 style
         DIR/figures/compare_*.png                the runs overlaid (--figures comparison: only these)
 
+The reference streams may be batched: /joint_reference with several points per message
+(point i at header.stamp + time_from_start), the desired poses on /cartesian_reference
+(PoseStamped) and/or /cartesian_path (nav_msgs/Path, one pose per instant); the figures
+are those of the same run sent one instant per message.
+
 A BAG is a bag directory (with metadata.yaml) or a bare .mcap file. Labels come from
 --labels, else the bag's metadata (custom_data label / law), else the directory name (the
 parent's for a bag called "bag", as run_experiment.py writes DIR/bag).

@@ -214,6 +214,11 @@ def test_reader_extracts_arrays_in_joint_order(reference: dict[str, Any]) -> Non
     np.testing.assert_array_equal(traj.velocities, r["qd"])
     np.testing.assert_array_equal(traj.accelerations, r["qdd"])
     np.testing.assert_allclose(traj.time_from_start_s, k * 1e-6)
+    # a point is the reference for header.stamp + time_from_start, in exact integer ns
+    np.testing.assert_array_equal(traj.header_stamp_ns, k * 1_000_000)
+    np.testing.assert_array_equal(traj.time_from_start_ns, k * 1000)
+    np.testing.assert_array_equal(traj.stamp_ns, k * 1_000_000 + k * 1000)
+    assert traj.stamp_ns.dtype == np.int64
     assert np.all(np.diff(js.log_time_ns) > 0)
     assert sorted(diag) == ["hw: timing", "ik"]
     timing = diag["hw: timing"]
@@ -354,13 +359,17 @@ def test_extraction_refuses_inconsistent_messages(tmp_path: Path, reference: dic
         msg = _joint_state(1, z, z, z)
         msg.name = msg.name[1:]  # lacks shoulder... (first in MSG_NAMES): wrist_3_joint
         bag.write(short, 2, _ser(msg))
-        bag.write(traj, 3, _ser(_trajectory(0, z, z, z, points=2)))
+        bag.write(traj, 3, _ser(_trajectory(0, z, z, z, points=0)))
     with BagReader(path) as reader:
         with pytest.raises(BagReadError, match="lacks joints \\['wrist_3_joint'\\]"):
             reader.joint_states("/short")
-        with pytest.raises(BagReadError, match="2 points, expected exactly one"):
+        with pytest.raises(BagReadError, match="message 0 on /joint_reference has no points") as err:
             reader.joint_trajectory_points()
-        with pytest.raises(BagReadError, match="has type sensor_msgs/msg/JointState, expected geometry"):
+        assert err.value.path == path
+        with pytest.raises(
+            BagReadError,
+            match="has type sensor_msgs/msg/JointState, expected geometry_msgs/msg/PoseStamped or nav_msgs/msg/Path",
+        ):
             reader.poses("/joint_states")
         with pytest.raises(BagReadError, match="'/tcp_pose' is not in the bag"):
             reader.poses()

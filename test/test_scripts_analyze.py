@@ -15,7 +15,8 @@ from types import ModuleType
 import numpy as np
 import pytest
 
-from test_analysis import Run, _truncated_copy, assert_real_png, check_figures, expected, write_bag
+from test_analysis import N_STEPS, Run, _truncated_copy, assert_real_png, check_figures, expected, write_bag
+from test_batched_references import MIXED, batches, write_batched_bag
 from ur5_smfc.analysis.bag_analysis import metrics_from_bag
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "analyze_bag.py"
@@ -192,3 +193,22 @@ def test_command_line_errors(tmp_path: Path, experiment_dir: Path, main: Callabl
     assert res.returncode == 1 and "/other is not in the bag" in res.stderr
     res = main("--help")
     assert res.returncode == 0 and "comparison.json" in res.stdout
+
+
+def test_batched_reference_bag_and_the_path_topic_option(tmp_path: Path, main: Callable[..., Result]) -> None:
+    steps = range(N_STEPS)
+    bag = write_batched_bag(tmp_path / "batched_run" / "bag", joint_messages=batches(MIXED, steps),
+                            path_messages=batches((10,), steps), path_topic="/desired_path")
+    res = main(bag, "--out", tmp_path / "default", "--no-figures")
+    assert res.returncode == 0, res.stderr
+    assert "need /cartesian_reference or /cartesian_path" in res.stderr  # /desired_path is not looked at
+    assert json.loads((tmp_path / "default" / "metrics.json").read_text())["E_p"] is None
+    res = main(bag, "--out", tmp_path / "out", "--no-figures", "--cartesian-path-topic", "/desired_path")
+    assert res.returncode == 0 and res.stderr == "", res.stderr
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    check_figures(metrics, expected(Run()))
+    assert metrics["streams"]["/desired_path"] == {"messages": N_STEPS, "duplicates": 0, "dropped": 0}
+    assert "`/desired_path`" in (tmp_path / "out" / "report.md").read_text()
+    res = main(bag, "--out", tmp_path / "x", "--cartesian-path-topic", "/cartesian_reference")
+    assert res.returncode == 2 and "must differ" in res.stderr
+    assert "--cartesian-path-topic" in main("--help").stdout

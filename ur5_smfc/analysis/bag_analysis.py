@@ -6,24 +6,37 @@ standard message types works, whoever recorded it.
 
 Streams (topic names configurable with :class:`TopicNames`):
 
-======================  ==============================  ===========================================
-``/joint_states``       sensor_msgs/JointState          q [rad] at t_k (required)
-``/joint_reference``    trajectory_msgs/JointTrajectory  q_d [rad] at t_k (one point)
-``/cartesian_reference`` geometry_msgs/PoseStamped      desired flange pose at t_k
-``/tcp_pose``           geometry_msgs/PoseStamped       FK of the measured joints at t_k
-``/effort_command``     sensor_msgs/JointState          commanded torque [N m] answering state k
-``/diagnostics``        diagnostic_msgs/DiagnosticArray  IK, timing and controller counters
-======================  ==============================  ===========================================
+========================  ===============================  =========================================
+``/joint_states``         sensor_msgs/JointState           q [rad] at t_k (required)
+``/joint_reference``      trajectory_msgs/JointTrajectory  q_d [rad]: N >= 1 points per message, point
+                                                           i at header.stamp + time_from_start
+``/cartesian_reference``  geometry_msgs/PoseStamped        desired flange pose at t_k
+``/cartesian_path``       nav_msgs/Path                    desired flange poses, batched: one per
+                                                           element of Path.poses, at its own stamp
+``/tcp_pose``             geometry_msgs/PoseStamped        FK of the measured joints at t_k
+``/effort_command``       sensor_msgs/JointState           commanded torque [N m] answering state k
+``/diagnostics``          diagnostic_msgs/DiagnosticArray  IK, timing and controller counters
+========================  ===============================  =========================================
+
+Batched references. A reference stream may carry several instants per message (the 1 kHz
+stack batches them to save per-message overhead); the analysis works on instants, so a
+batched bag and the equivalent one-instant-per-message bag give the same figures. The desired
+poses come from ``/cartesian_reference`` if only it has messages, from ``/cartesian_path``
+if only it has, and from both merged in receive order if both have (either topic may be of
+either type).
 
 The metrics contract (the orchestrator writes ``summary.json`` with :func:`metrics_from_bag`,
 so a later analysis of the same bag reproduces it exactly, by construction):
 
-- Samples are paired by ``header.stamp`` in exact integer nanoseconds. Only the steps k
-  present in every stream that a figure needs count (an inner join); how many messages of
-  each stream fell out of the join, and how many repeated an earlier stamp (the first one
-  is kept), is reported in ``streams``.
+- Samples are paired by ``header.stamp`` in exact integer nanoseconds (for a joint
+  trajectory point, header.stamp + time_from_start; for a Path element, its own stamp).
+  Only the steps k present in every stream that a figure needs count (an inner join); how
+  many samples of each topic fell out of the join, and how many repeated an earlier stamp
+  (the first one received is kept, also across the two Cartesian reference topics), is
+  reported in ``streams``.
 - Cartesian figures (E_p, E_o, eq. 48 and 49, and their maxima): desired = the
-  ``/cartesian_reference`` pose at stamp k, actual = the ``/tcp_pose`` pose at stamp k,
+  ``/cartesian_reference`` or ``/cartesian_path`` pose at stamp k, actual = the
+  ``/tcp_pose`` pose at stamp k,
   quaternions turned into matrices with :func:`~ur5_smfc.core.rotations.quaternion_to_matrix`.
   Without ``/tcp_pose`` there is no actual pose (FK would need the robot model the bag does
   not carry): the Cartesian figures are ``null`` with the reason in ``cartesian.reason``, and
@@ -58,7 +71,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from ur5_smfc.bag.reader import BagReader, DiagnosticStatusSeries, RecoveryReport, TopicSummary
+from ur5_smfc.bag.reader import BagReader, DiagnosticStatusSeries, PoseSeries, RecoveryReport, TopicSummary
 from ur5_smfc.core.errors import Ur5SmfcError
 from ur5_smfc.core.metrics import (
     SATURATION_RTOL,
@@ -137,11 +150,16 @@ class BagAnalysisWarning(UserWarning):
 
 @dataclass(frozen=True)
 class TopicNames:
-    """Topic names of the streams the analysis reads (defaults: the ur5_smfc stack)."""
+    """Topic names of the streams the analysis reads (defaults: the ur5_smfc stack).
+
+    ``cartesian_reference`` (one pose per message) and ``cartesian_path`` (batched,
+    nav_msgs/Path) both carry desired poses; either or both may be in a bag.
+    """
 
     joint_states: str = "/joint_states"
     joint_reference: str = "/joint_reference"
     cartesian_reference: str = "/cartesian_reference"
+    cartesian_path: str = "/cartesian_path"
     tcp_pose: str = "/tcp_pose"
     effort_command: str = "/effort_command"
     diagnostics: str = "/diagnostics"
@@ -150,6 +168,11 @@ class TopicNames:
         for name, value in vars(self).items():
             if not isinstance(value, str) or not value.startswith("/"):
                 raise ValueError(f"TopicNames.{name}={value!r}: expected a fully qualified topic like '/joint_states'")
+        if self.cartesian_path == self.cartesian_reference:
+            raise ValueError(
+                f"TopicNames.cartesian_path and cartesian_reference are both {self.cartesian_path!r}: "
+                "the two desired-pose topics must differ"
+            )
 
 
 @dataclass(frozen=True, eq=False)
@@ -304,23 +327,76 @@ def bag_label(path: str | Path) -> str:
 
 @dataclass
 class _Stream:
-    """One stamped stream before the join: stamps and the row of each, first of duplicates."""
+    """One stamped stream before the join: stamps and the row of each, first of duplicates.
+
+    A stream has one sample per row of its arrays (a message, a trajectory point or a Path
+    element) and may merge several topics: ``origin`` says which of ``topics`` each row
+    came from, so that what fell out of the join is reported per topic.
+    """
 
     topic: str
-    stamp_ns: np.ndarray
-    messages: int
-    duplicates: int
-    rows: np.ndarray  # index into the stream's arrays of each unique stamp, sorted by stamp
+    stamp_ns: np.ndarray  # the unique stamps, sorted
+    messages: int  # samples (rows)
+    rows: np.ndarray  # index into the stream's arrays of each unique stamp (its first row)
+    topics: tuple[str, ...]
+    origin: np.ndarray  # (messages,) index into topics of each row
 
     @classmethod
-    def of(cls, topic: str, stamp_ns: np.ndarray) -> _Stream:
+    def of(
+        cls, topic: str, stamp_ns: np.ndarray, topics: tuple[str, ...] = (), origin: np.ndarray | None = None
+    ) -> _Stream:
+        """The stream of the rows stamped ``stamp_ns`` (in receive order), all from ``topic``
+        unless ``topics`` and ``origin`` (per row) say otherwise."""
         unique, first = np.unique(stamp_ns, return_index=True)  # sorted, first occurrence
-        return cls(topic, unique, int(stamp_ns.shape[0]), int(stamp_ns.shape[0] - unique.shape[0]), first)
+        n = int(stamp_ns.shape[0])
+        return cls(
+            topic, unique, n, first, topics or (topic,),
+            np.zeros(n, np.intp) if origin is None else np.asarray(origin, np.intp),
+        )
 
     def take(self, common: np.ndarray, values: np.ndarray) -> np.ndarray:
         """The rows of ``values`` at the stamps ``common`` (all present in this stream)."""
         pos = np.searchsorted(self.stamp_ns, common)
         return values[self.rows[pos]]
+
+    def report(self, common: np.ndarray) -> dict[str, dict[str, int]]:
+        """Per topic: ``messages`` (samples), ``duplicates`` (samples repeating an earlier
+        stamp of the stream) and ``dropped`` (samples not used on the common stamps)."""
+        kept = np.zeros(self.messages, dtype=bool)
+        kept[self.rows] = True
+        used = np.zeros(self.messages, dtype=bool)
+        used[self.rows[np.searchsorted(self.stamp_ns, common)]] = True
+        out: dict[str, dict[str, int]] = {}
+        for i, topic in enumerate(self.topics):
+            mine = self.origin == i
+            messages = int(mine.sum())
+            out[topic] = {
+                "messages": messages,
+                "duplicates": int((mine & ~kept).sum()),
+                "dropped": messages - int((mine & used).sum()),
+            }
+        return out
+
+
+def _merge_poses(parts: Sequence[PoseSeries]) -> tuple[PoseSeries, np.ndarray]:
+    """The poses of several topics as one series in receive order (stable: at equal receive
+    times, the order of ``parts``), and the index into ``parts`` of each row."""
+    log = np.concatenate([s.log_time_ns for s in parts])
+    source = np.concatenate([np.full(s.stamp_ns.shape[0], i, np.intp) for i, s in enumerate(parts)])
+    order = np.argsort(log, kind="stable")
+    stamp = np.concatenate([s.stamp_ns for s in parts])[order]
+    frames: dict[str, None] = {}
+    for s in parts:
+        frames.update(dict.fromkeys(s.frame_ids))
+    merged = PoseSeries(
+        log_time_ns=log[order],
+        stamp_ns=stamp,
+        stamp_s=stamp * 1e-9,
+        position=np.concatenate([s.position for s in parts])[order],
+        quaternion_wxyz=np.concatenate([s.quaternion_wxyz for s in parts])[order],
+        frame_ids=tuple(frames),
+    )
+    return merged, source[order]
 
 
 def _parse_number(text: str) -> float | None:
@@ -492,7 +568,9 @@ def analyze_bag(
             if names.joint_reference in present
             else None
         )
-        cr = bag.poses(names.cartesian_reference) if names.cartesian_reference in present else None
+        cr_parts = [
+            (topic, bag.poses(topic)) for topic in (names.cartesian_reference, names.cartesian_path) if topic in present
+        ]
         tcp = bag.poses(names.tcp_pose) if names.tcp_pose in present else None
         ec = bag.joint_states(names.effort_command, JOINT_NAMES) if names.effort_command in present else None
         diag = bag.diagnostics(names.diagnostics) if names.diagnostics in present else {}
@@ -503,6 +581,16 @@ def analyze_bag(
 
     if np.isnan(js.position).any():
         raise BagAnalysisError(path, f"{names.joint_states} has messages without positions")
+    # The desired poses: one topic's, or both merged in receive order.
+    cr: PoseSeries | None = None
+    cr_stream: _Stream | None = None
+    if len(cr_parts) == 1:
+        cr = cr_parts[0][1]
+        cr_stream = _Stream.of(cr_parts[0][0], cr.stamp_ns)
+    elif cr_parts:
+        cr, source = _merge_poses([series for _, series in cr_parts])
+        cr_topics = tuple(topic for topic, _ in cr_parts)
+        cr_stream = _Stream.of(" + ".join(cr_topics), cr.stamp_ns, cr_topics, source)
     cartesian_reason: str | None = None
     if tcp is None:
         cartesian_reason = (
@@ -512,8 +600,9 @@ def analyze_bag(
         )
     elif cr is None:
         cartesian_reason = (
-            f"position and orientation figures need {names.cartesian_reference} (the desired pose), "
-            f"which {lacks(names.cartesian_reference)}"
+            f"position and orientation figures need {names.cartesian_reference} or {names.cartesian_path} "
+            f"(the desired pose): {names.cartesian_reference} {lacks(names.cartesian_reference)}, "
+            f"{names.cartesian_path} {lacks(names.cartesian_path)}"
         )
     if cartesian_reason is not None:
         _warn(notes, cartesian_reason)
@@ -523,7 +612,7 @@ def analyze_bag(
         raise BagAnalysisError(
             path,
             f"nothing to compare {names.joint_states} with: the bag has neither {names.joint_reference} "
-            f"nor both {names.cartesian_reference} and {names.tcp_pose}",
+            f"nor both {names.cartesian_reference} (or {names.cartesian_path}) and {names.tcp_pose}",
         )
 
     # Torque source.
@@ -551,8 +640,8 @@ def analyze_bag(
     if jr is not None:
         streams[names.joint_reference] = _Stream.of(names.joint_reference, jr.stamp_ns)
     if cartesian_reason is None:
-        assert cr is not None and tcp is not None
-        streams[names.cartesian_reference] = _Stream.of(names.cartesian_reference, cr.stamp_ns)
+        assert cr_stream is not None and tcp is not None
+        streams[cr_stream.topic] = cr_stream
         streams[names.tcp_pose] = _Stream.of(names.tcp_pose, tcp.stamp_ns)
     if tau_values is not None and tau_stream_topic not in streams:
         streams[tau_stream_topic] = _Stream.of(tau_stream_topic, tau_stamps)
@@ -566,15 +655,15 @@ def analyze_bag(
             + ", ".join(f"{t} has {s.messages} messages, stamps {_span(s.stamp_ns)}" for t, s in streams.items()),
         )
     stream_report: dict[str, Any] = {}
-    for topic, s in streams.items():
-        dropped = s.messages - int(common.size)
-        stream_report[topic] = {"messages": s.messages, "duplicates": s.duplicates, "dropped": dropped}
-        if dropped:
-            _warn(
-                notes,
-                f"{topic}: {dropped} of {s.messages} messages not in the common stamps"
-                + (f" ({s.duplicates} repeat an earlier stamp)" if s.duplicates else ""),
-            )
+    for s in streams.values():
+        for topic, entry in s.report(common).items():
+            stream_report[topic] = entry
+            if entry["dropped"]:
+                _warn(
+                    notes,
+                    f"{topic}: {entry['dropped']} of {entry['messages']} messages not in the common stamps"
+                    + (f" ({entry['duplicates']} repeat an earlier stamp)" if entry["duplicates"] else ""),
+                )
 
     # Arrays on the common stamps.
     js_s = streams[names.joint_states]
@@ -589,8 +678,8 @@ def analyze_bag(
         qd_ref = jr_s.take(common, jr.velocities)
     p_ref = R_ref = p = R = None
     if cartesian_reason is None:
-        assert cr is not None and tcp is not None
-        cr_s, tcp_s = streams[names.cartesian_reference], streams[names.tcp_pose]
+        assert cr is not None and cr_stream is not None and tcp is not None
+        cr_s, tcp_s = cr_stream, streams[names.tcp_pose]
         p_ref = cr_s.take(common, cr.position)
         R_ref = quaternion_to_matrix(cr_s.take(common, cr.quaternion_wxyz))
         p = tcp_s.take(common, tcp.position)
@@ -751,7 +840,9 @@ def metrics_from_bag(
       ``clipped_steps_per_joint``, ``command_max_abs_nm``; or None;
     - ``steps``: ``samples`` (common stamps N), ``first_stamp_ns``, ``last_stamp_ns``,
       ``duration_s``, ``dt_s`` (most frequent stamp difference), ``missing_steps`` (gaps);
-    - ``streams``: topic -> ``messages``, ``duplicates``, ``dropped`` (not in the join);
+    - ``streams``: topic -> ``messages``, ``duplicates``, ``dropped`` (not in the join),
+      counted in samples: messages, or the points / poses of a batched topic's messages
+      (``topics`` has the message counts);
     - ``ik``, ``timing``, ``controller``: last diagnostic values of the nodes ``ekf_ik``,
       ``ur5_hardware``, ``smfc_controller`` (numbers as floats, texts such as ``law`` as
       strings; ``statuses`` lists the status names), or None;

@@ -158,11 +158,15 @@ class JointStateSeries:
 
 @dataclass(frozen=True)
 class PoseSeries:
-    """geometry_msgs/PoseStamped messages of one topic as arrays.
+    """The stamped poses of one topic as arrays, one row per pose (N poses).
+
+    A geometry_msgs/PoseStamped topic gives one row per message; a nav_msgs/Path topic
+    (a batch of PoseStamped) gives one row per element of ``Path.poses``, in message order,
+    each with its own header stamp.
 
     Attributes:
-        log_time_ns: receive time [ns], (N,).
-        stamp_ns: header stamp [ns], (N,).
+        log_time_ns: receive time of the message carrying the pose [ns], (N,).
+        stamp_ns: the pose's header stamp [ns], (N,).
         stamp_s: header stamp [s], (N,).
         position: positions [m], (N, 3).
         quaternion_wxyz: unit quaternions, scalar first (w, x, y, z), (N, 4).
@@ -179,16 +183,24 @@ class PoseSeries:
 
 @dataclass(frozen=True)
 class JointTrajectorySeries:
-    """Single-point trajectory_msgs/JointTrajectory messages as arrays (joint references).
+    """The points of trajectory_msgs/JointTrajectory messages as arrays (joint references).
+
+    One row per point (N points over all messages), in message order and, within a
+    message, in point order. Point i of a message is the reference for the instant
+    ``header.stamp + points[i].time_from_start``, computed in exact integer nanoseconds;
+    a single-point message with ``time_from_start`` 0 (the stack's unbatched form) gives
+    its header stamp.
 
     Attributes:
         joint_names: column order of the (N, n_joints) arrays.
-        log_time_ns: receive time [ns], (N,).
-        stamp_ns: header stamp [ns], (N,).
-        stamp_s: header stamp [s], (N,).
+        log_time_ns: receive time of the message carrying the point [ns], (N,).
+        stamp_ns: the point's instant, header stamp + time_from_start [ns], (N,).
+        stamp_s: the same [s], (N,).
         time_from_start_s: the point's time_from_start [s], (N,).
         positions: [rad], (N, n_joints); velocities [rad/s] and accelerations [rad/s^2]
-            likewise, NaN where a message leaves the field empty.
+            likewise, NaN where a point leaves the field empty.
+        header_stamp_ns: header stamp of the message carrying the point [ns], (N,).
+        time_from_start_ns: the point's time_from_start [ns], (N,), exact.
     """
 
     joint_names: tuple[str, ...]
@@ -199,6 +211,8 @@ class JointTrajectorySeries:
     positions: np.ndarray
     velocities: np.ndarray
     accelerations: np.ndarray
+    header_stamp_ns: np.ndarray
+    time_from_start_ns: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -300,6 +314,10 @@ def _stamp_ns(header: Any) -> int:
 
 def _duration_s(duration: Any) -> float:
     return float(duration.sec) + float(duration.nanosec) * 1e-9
+
+
+def _duration_ns(duration: Any) -> int:
+    return int(duration.sec) * 1_000_000_000 + int(duration.nanosec)
 
 
 def _storage_files(bag: Path) -> list[Path]:
@@ -554,12 +572,15 @@ class BagReader:
                 return files[0]
         return self.path
 
-    def _typed(self, topic: str, msgtype: str) -> Iterator[BagMessage]:
+    def _typed(self, topic: str, *msgtypes: str) -> Iterator[BagMessage]:
+        """The messages of ``topic``, after checking that its type is one of ``msgtypes``."""
         info = self.topics().get(topic)
         if info is None:
             raise BagReadError(self.path, f"topic {topic!r} is not in the bag; it has {sorted(self.topics())}")
-        if info.msgtype != msgtype:
-            raise BagReadError(self.path, f"topic {topic!r} has type {info.msgtype}, expected {msgtype}")
+        if info.msgtype not in msgtypes:
+            raise BagReadError(
+                self.path, f"topic {topic!r} has type {info.msgtype}, expected {' or '.join(msgtypes)}"
+            )
         return self.messages([topic])
 
     # ------------------------------------------------------------------ extraction
@@ -572,7 +593,7 @@ class BagReader:
         return np.array([position[j] for j in joint_names], dtype=np.intp)
 
     def _field(
-        self, values: Any, columns: np.ndarray, n_names: int, topic: str, index: int, what: str
+        self, values: Any, columns: np.ndarray, n_names: int, topic: str, index: int | str, what: str
     ) -> np.ndarray:
         array = np.asarray(values, dtype=float)
         if array.size == 0:
@@ -622,24 +643,40 @@ class BagReader:
         )
 
     def poses(self, topic: str = "/tcp_pose") -> PoseSeries:
-        """geometry_msgs/PoseStamped messages of ``topic`` as arrays (quaternions w first).
+        """The stamped poses of ``topic`` as arrays (quaternions w first), one row per pose.
+
+        ``topic`` is either geometry_msgs/PoseStamped (one pose per message) or nav_msgs/Path
+        (a batch: one row per element of ``Path.poses``, in order, with that element's own
+        header stamp and frame id; an element with an empty frame id takes the Path's).
 
         Raises:
-            BagReadError: topic missing or of another type.
+            BagReadError: topic missing or of another type, or a Path message without poses.
         """
         log: list[int] = []
         stamp: list[int] = []
         pos: list[tuple[float, float, float]] = []
         quat: list[tuple[float, float, float, float]] = []
         frames: dict[str, None] = {}
-        for item in self._typed(topic, "geometry_msgs/msg/PoseStamped"):
-            msg = item.message
-            p, q = msg.pose.position, msg.pose.orientation
-            log.append(item.log_time_ns)
-            stamp.append(_stamp_ns(msg.header))
+
+        def add(log_time_ns: int, pose_stamped: Any, default_frame: str) -> None:
+            p, q = pose_stamped.pose.position, pose_stamped.pose.orientation
+            log.append(log_time_ns)
+            stamp.append(_stamp_ns(pose_stamped.header))
             pos.append((p.x, p.y, p.z))
             quat.append((q.w, q.x, q.y, q.z))
-            frames.setdefault(msg.header.frame_id, None)
+            frames.setdefault(pose_stamped.header.frame_id or default_frame, None)
+
+        for i, item in enumerate(self._typed(topic, "geometry_msgs/msg/PoseStamped", "nav_msgs/msg/Path")):
+            msg = item.message
+            if item.msgtype == "nav_msgs/msg/Path":
+                if len(msg.poses) == 0:
+                    raise BagReadError(
+                        self.path, f"message {i} on {topic} is a nav_msgs/msg/Path without poses (at least one needed)"
+                    )
+                for element in msg.poses:
+                    add(item.log_time_ns, element, msg.header.frame_id)
+            else:
+                add(item.log_time_ns, msg, "")
         stamp_ns = np.array(stamp, dtype=np.int64)
         return PoseSeries(
             log_time_ns=np.array(log, dtype=np.int64),
@@ -653,33 +690,49 @@ class BagReader:
     def joint_trajectory_points(
         self, topic: str = "/joint_reference", joint_names: Sequence[str] = DEFAULT_JOINT_NAMES
     ) -> JointTrajectorySeries:
-        """Single-point trajectory_msgs/JointTrajectory messages of ``topic`` as arrays.
+        """The points of the trajectory_msgs/JointTrajectory messages of ``topic`` as arrays.
+
+        Every message carries N >= 1 points; each point gives one row, stamped
+        ``header.stamp + time_from_start`` [ns] (see :class:`JointTrajectorySeries`).
 
         Raises:
-            BagReadError: topic missing or of another type, a message with other than
-                exactly one point, a missing joint, or a field of the wrong length.
+            BagReadError: topic missing or of another type, a message without points, points
+                whose time_from_start does not increase strictly, a missing joint, or a field
+                whose length differs from the number of joint names.
         """
         names = tuple(joint_names)
-        rows: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray, float]] = []
+        rows: list[tuple[int, int, np.ndarray, np.ndarray, np.ndarray, float, int, int]] = []
         for i, item in enumerate(self._typed(topic, "trajectory_msgs/msg/JointTrajectory")):
             msg = item.message
-            if len(msg.points) != 1:
-                raise BagReadError(
-                    self.path, f"message {i} on {topic} has {len(msg.points)} points, expected exactly one"
-                )
-            point = msg.points[0]
+            n_points = len(msg.points)
+            if n_points == 0:
+                raise BagReadError(self.path, f"message {i} on {topic} has no points (at least one needed)")
             cols = self._columns(topic, i, msg.joint_names, names)
             n = len(msg.joint_names)
-            rows.append(
-                (
-                    item.log_time_ns,
-                    _stamp_ns(msg.header),
-                    self._field(point.positions, cols, n, topic, i, "positions"),
-                    self._field(point.velocities, cols, n, topic, i, "velocities"),
-                    self._field(point.accelerations, cols, n, topic, i, "accelerations"),
-                    _duration_s(point.time_from_start),
+            header_ns = _stamp_ns(msg.header)
+            previous_ns: int | None = None
+            for j, point in enumerate(msg.points):
+                offset_ns = _duration_ns(point.time_from_start)
+                if previous_ns is not None and offset_ns <= previous_ns:
+                    raise BagReadError(
+                        self.path,
+                        f"message {i} on {topic}: point {j} of {n_points} has time_from_start {offset_ns} ns, "
+                        f"not after point {j - 1}'s {previous_ns} ns",
+                    )
+                previous_ns = offset_ns
+                where = "" if n_points == 1 else f"point {j} of {n_points} "
+                rows.append(
+                    (
+                        item.log_time_ns,
+                        header_ns + offset_ns,
+                        self._field(point.positions, cols, n, topic, i, f"{where}positions"),
+                        self._field(point.velocities, cols, n, topic, i, f"{where}velocities"),
+                        self._field(point.accelerations, cols, n, topic, i, f"{where}accelerations"),
+                        _duration_s(point.time_from_start),
+                        header_ns,
+                        offset_ns,
+                    )
                 )
-            )
         log, stamp = _times(rows)
         return JointTrajectorySeries(
             joint_names=names,
@@ -690,6 +743,8 @@ class BagReader:
             positions=_stack(rows, 2, len(names)),
             velocities=_stack(rows, 3, len(names)),
             accelerations=_stack(rows, 4, len(names)),
+            header_stamp_ns=np.array([r[6] for r in rows], dtype=np.int64),
+            time_from_start_ns=np.array([r[7] for r in rows], dtype=np.int64),
         )
 
     def diagnostics(self, topic: str = "/diagnostics") -> dict[str, DiagnosticStatusSeries]:
