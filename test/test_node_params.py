@@ -49,7 +49,7 @@ def test_nodes_started_by_hand_with_the_file_run_the_stack(tmp_path: Path) -> No
                 steps: list[int] = []
                 from sensor_msgs.msg import JointState
 
-                probe.node.create_subscription(JointState, "/joint_states", lambda m: steps.append(m.header.stamp.nanosec), 100)
+                probe.node.create_subscription(JointState, "/joint_states", lambda m: steps.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), 100)
                 probe.spin_until(lambda: len(steps) >= 200, timeout_s=60, what="200 lockstep steps", watch=procs)
         finally:
             codes = stop_all(reversed(procs))
