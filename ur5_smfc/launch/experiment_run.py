@@ -14,9 +14,11 @@
    graph, and every node reports (``<node>: connections`` on /diagnostics) that its
    publishers and subscriptions have matched their peers, so that no reliable message of
    the first step can be lost; then starts time with ``/ur5_hardware/start``;
-5. shows progress from ``/clock`` (lockstep) or the wall clock, watching every process: a
-   node that dies ends the run with its name and exit status, the others stopped, the bag
-   kept;
+5. shows progress from ``/clock`` (lockstep) or the wall clock, watching every process
+   (every 50 ms): a node that dies ends the run with :class:`NodeDiedError` naming the
+   node, its PID and exit status (and the end of its log); the others are stopped as in 6,
+   the recorder last so that the bag is complete up to the fault, and ``summary.json``
+   records the failure;
 6. when the hardware reports the last step, stops the nodes (SIGINT, then SIGTERM and
    SIGKILL after deadlines, by PID), the recorder last so that it drains, and checks
    their exit codes;
@@ -31,6 +33,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -49,7 +52,17 @@ from ur5_smfc.launch.environment import DomainLease, acquire_domain
 from ur5_smfc.launch.process import NodeProcess, write_params_file
 from ur5_smfc.launch.readiness import ReadinessProbe
 
-__all__ = ["NODES", "RunError", "RunOptions", "expected_connections", "node_parameters", "run_experiment"]
+__all__ = [
+    "NODES",
+    "NodeDiedError",
+    "RunError",
+    "RunOptions",
+    "StartCallback",
+    "describe_exit_status",
+    "expected_connections",
+    "node_parameters",
+    "run_experiment",
+]
 
 #: (executable, node name), in start order; stopped in reverse, the recorder last.
 NODES: tuple[tuple[str, str], ...] = (
@@ -61,10 +74,42 @@ NODES: tuple[tuple[str, str], ...] = (
 )
 
 ProgressCallback = Callable[[float, float, str], None]
+#: Called once time has started, with the PID of every node by name.
+StartCallback = Callable[[Mapping[str, int]], None]
 
 
 class RunError(Ur5SmfcError):
     """The run could not complete (a node died, a deadline passed); names what failed."""
+
+
+def describe_exit_status(code: int | None) -> str:
+    """``"exit status 1"``, ``"exit status -9 (killed by SIGKILL)"``, ``"no exit status"``."""
+    if code is None:
+        return "no exit status"
+    if code < 0:
+        try:
+            return f"exit status {code} (killed by {signal.Signals(-code).name})"
+        except ValueError:
+            return f"exit status {code} (killed by signal {-code})"
+    return f"exit status {code}"
+
+
+class NodeDiedError(RunError):
+    """A node process ended while the run was going on.
+
+    Attributes:
+        node: the node's label (its node name).
+        pid: its process id.
+        exit_status: its exit code (negative: the signal that ended it).
+    """
+
+    def __init__(self, node: str, pid: int, exit_status: int | None, log_tail: str) -> None:
+        self.node = node
+        self.pid = pid
+        self.exit_status = exit_status
+        super().__init__(
+            f"node {node} (pid {pid}) died with {describe_exit_status(exit_status)} during the run:\n{log_tail}"
+        )
 
 
 @dataclass(frozen=True)
@@ -102,6 +147,14 @@ class RunOptions:
             raise ConfigurationError("mode", self.mode, "'lockstep' or 'realtime'")
         if self.law is not None and self.law not in ("smfc", "smc", "pd"):
             raise ConfigurationError("law", self.law, "'smfc', 'smc' or 'pd'")
+        for name, low, high in (
+            ("ready_timeout_s", 0.1, 3600.0), ("settle_s", 0.0, 60.0), ("run_timeout_factor", 1.0, 1000.0),
+            ("run_timeout_extra_s", 0.0, 3600.0), ("stop_timeout_s", 0.1, 600.0),
+            ("diagnostics_period_s", 0.01, 60.0),  # the nodes' own range
+        ):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:
+                raise ConfigurationError(name, value, f"a number in [{low}, {high}]")
 
 
 def _ros_value(value: Any) -> Any:
@@ -260,12 +313,25 @@ def run_experiment(
     out_dir: str | Path,
     options: RunOptions | None = None,
     progress: ProgressCallback | None = None,
+    on_start: StartCallback | None = None,
 ) -> dict[str, Any]:
     """Run ``config`` through the five node processes; write and return the summary.
 
+    Args:
+        config: the validated experiment.
+        out_dir: output directory (created; must not hold a ``bag/`` yet).
+        options: how to run (default :class:`RunOptions`).
+        progress: called about every 0.2 s of wall time with (simulated time [s], duration
+            [s], note).
+        on_start: called once time has started with ``{node: pid}`` (to attach a profiler,
+            or to inject a fault in a test); like ``progress`` it runs in the orchestrating
+            thread, so it must return promptly.
+
     Raises:
         InfeasibleTrajectoryError: the reference fails the feasibility check (nothing started).
-        RunError: a node died or a deadline passed (the others stopped, the bag kept).
+        NodeDiedError: a node died during the run (the others stopped, the bag kept).
+        RunError: a node died while starting, or a deadline passed (the others stopped,
+            the bag kept).
     """
     options = options or RunOptions()
     out = Path(out_dir)
@@ -291,6 +357,7 @@ def run_experiment(
         "feasibility": feasibility.summary(),
     }
     failure: str | None = None
+    failure_error: Ur5SmfcError | None = None
     baseline: subprocess.Popen[str] | None = None
     with acquire_domain() as domain:
         summary["ros_domain_id"] = domain.domain_id
@@ -335,15 +402,15 @@ def run_experiment(
                     baseline = _baseline_loop(config.duration_s, config.dt_s)
                 _start_time(probe, options.ready_timeout_s, processes)
                 t_start = time.monotonic()
+                if on_start is not None:
+                    on_start({p.label: p.pid for p in processes})
                 limit = options.run_timeout_factor * config.duration_s + options.run_timeout_extra_s
                 last_report = 0.0
                 while not watch.finished:
                     for p in processes:
                         if not p.is_alive():
-                            raise RunError(
-                                f"node {p.label} (pid {p.pid}) died with exit status {p.returncode} "
-                                f"during the run:\n{p.log_tail()}"
-                            )
+                            summary["failed_node"] = {"node": p.label, "pid": p.pid, "exit_status": p.returncode}
+                            raise NodeDiedError(p.label, p.pid, p.returncode, p.log_tail())
                     elapsed = time.monotonic() - t_start
                     if elapsed > limit:
                         raise RunError(f"run did not finish within {limit:.0f} s (hardware: {watch.hardware})")
@@ -363,6 +430,7 @@ def run_experiment(
                 probe.spin_for(0.5)  # let the last messages reach the recorder
         except Ur5SmfcError as err:
             failure = str(err)
+            failure_error = err
         finally:
             for p in processes:
                 p.sample_peak_rss()
@@ -400,6 +468,8 @@ def run_experiment(
     summary["bag"] = str(bag_path)
     summary["failure"] = failure
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    if isinstance(failure_error, RunError):
+        raise failure_error
     if failure is not None:
-        raise RunError(failure)
+        raise RunError(failure) from failure_error
     return summary

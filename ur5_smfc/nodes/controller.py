@@ -14,7 +14,16 @@ factor drawn once in [1 - e, 1 + e] from a seed), one pure step per state.
   reference is older than ``max_reference_age_s`` (or none came yet), or the state itself
   is older than ``max_state_age_s`` by the node clock, the controller holds safely instead:
   tau = G_n(q) - ``hold_damping_nm_s_rad`` qd (gravity compensation with damping, no
-  tracking, adaptation frozen), and reports it.
+  tracking, adaptation frozen), and reports it: a log line and a ``/diagnostics`` report
+  at once when holding begins (and when its cause changes) and when tracking resumes;
+  ``holding``, ``hold_reason``, ``holds`` in every report. In lockstep nothing can be
+  stale (time moves only when the controller answers); a reference that never comes
+  leaves the state unanswered, and the hardware's watchdog stops the arm.
+
+Inputs that are not usable (unknown joint names, wrong lengths, NaN or infinite values)
+are rejected, counted (``rejected_inputs``) and reported, never used. A bad parameter
+stops the node at start-up (exit status 2) with a message naming the parameter and the
+allowed range.
 
 Parameters: ``law`` (smfc | smc | pd; overrides ``controller.law``), ``dt_s``, the
 ``robot.*``, ``uncertainty.*`` and ``controller.*`` sections.
@@ -88,6 +97,9 @@ class SmfcController(Node):
         self.references: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.counts = {"commands": 0, "holds": 0, "rejected_inputs": 0, "waited_for_reference": 0, "late_references": 0}
         self.last_issue = ""
+        self.hold_reason = ""  # why the last state was answered with the safe hold ("" while tracking)
+        self._last_rejection = ""
+        self.newest_reference_ns: int | None = None
         self.get_logger().info(f"{law} controller ready ({'lockstep' if self.lockstep else 'real time'})")
 
     @property
@@ -101,8 +113,11 @@ class SmfcController(Node):
 
     def _bad_input(self, what: str, err: Exception) -> None:
         self.counts["rejected_inputs"] += 1
-        self.last_issue = f"{what} rejected: {err}"
-        self.get_logger().warn(self.last_issue)
+        issue = f"{what} rejected: {err}"
+        self.last_issue = issue
+        if issue != self._last_rejection:  # one log line per kind of bad input, not per message
+            self._last_rejection = issue
+            self.get_logger().warn(issue)
 
     def _on_state(self, msg: JointState) -> None:
         try:
@@ -119,21 +134,26 @@ class SmfcController(Node):
                 self.counts["waited_for_reference"] += 1
             self._answer_ready(stamp)
             return
+        for old in [k for k in self.references if (stamp - k) * 1e-9 > self.max_reference_age_s]:
+            del self.references[old]  # too old to be used for this or any later state
         age_state = (self.get_clock().now().nanoseconds - stamp) * 1e-9
         if age_state > self.max_state_age_s:
-            self._hold(stamp, q, qd, f"stale state ({age_state * 1e3:.1f} ms old)")
+            self._hold(stamp, q, qd, "stale state", f"{age_state * 1e3:.1f} ms old, bound {self.max_state_age_s} s")
             return
         ref = self.references.get(stamp)
         if ref is None:
             older = [k for k in self.references if k < stamp]
-            if not older or (stamp - max(older)) * 1e-9 > self.max_reference_age_s:
-                self._hold(stamp, q, qd, "no reference" if not older else "stale reference")
+            if not older:
+                newest = self.newest_reference_ns
+                if newest is not None and newest < stamp:
+                    age_ms = (stamp - newest) * 1e-6
+                    detail = f"newest {age_ms:.1f} ms older than the state, bound {self.max_reference_age_s} s"
+                    self._hold(stamp, q, qd, "stale reference", detail)
+                else:
+                    self._hold(stamp, q, qd, "no reference", "none for this state yet")
                 return
             self.counts["late_references"] += 1
             ref = self.references[max(older)]
-        for old in [k for k in self.references if k < stamp]:
-            if (stamp - old) * 1e-9 > self.max_reference_age_s:
-                del self.references[old]
         self._command(stamp, q, qd, ref)
 
     def _on_reference(self, msg: JointTrajectory) -> None:
@@ -147,6 +167,7 @@ class SmfcController(Node):
             self._bad_input("joint reference", ValueError("non-finite values"))
             return
         self.references[stamp] = ref
+        self.newest_reference_ns = stamp if self.newest_reference_ns is None else max(stamp, self.newest_reference_ns)
         if self.lockstep:
             self._answer_ready(stamp)
 
@@ -161,24 +182,35 @@ class SmfcController(Node):
         tau, self.law_state = self.law.step(self.law_state, (q, qd), ref, self.dt_s)
         self.pub.publish(effort_command_message(stamp, tau))
         self.counts["commands"] += 1
+        if self.hold_reason:
+            self.get_logger().info(f"tracking again after holding ({self.hold_reason})")
+            self.hold_reason = ""
+            self._publish_diagnostics()
 
-    def _hold(self, stamp: int, q: np.ndarray, qd: np.ndarray, why: str) -> None:
+    def _hold(self, stamp: int, q: np.ndarray, qd: np.ndarray, reason: str, detail: str) -> None:
+        """Answer state ``stamp`` with the safe hold: gravity compensation with damping."""
         tau = self.nominal.gravity(q) - self.hold_damping * qd
         self.pub.publish(effort_command_message(stamp, tau))
         self.counts["holds"] += 1
-        if why != self.last_issue:
-            self.get_logger().warn(f"holding (gravity compensation with damping): {why}")
-        self.last_issue = why
+        self.last_issue = f"{reason} ({detail})"
+        if reason != self.hold_reason:  # report when holding begins or its cause changes
+            self.hold_reason = reason
+            self.get_logger().warn(f"holding (gravity compensation with damping): {self.last_issue}")
+            self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
         level = WARN if self.counts["holds"] or self.counts["rejected_inputs"] else OK
-        values = {"law": self.law_name, **self.counts, "last_issue": self.last_issue,
+        values = {"law": self.law_name, "holding": bool(self.hold_reason), "hold_reason": self.hold_reason,
+                  **self.counts, "last_issue": self.last_issue,
                   "pending_states": len(self.states), "pending_references": len(self.references)}
         self.pub_diag.publish(
             diagnostic_array(
                 self.get_clock().now().to_msg(),
                 [
-                    Status("smfc_controller: law", "smfc_controller", level, self.last_issue or "ok", values),
+                    Status(
+                        "smfc_controller: law", "smfc_controller", level,
+                        f"holding: {self.last_issue}" if self.hold_reason else (self.last_issue or "ok"), values,
+                    ),
                     connection_status("smfc_controller", [self.pub], [self.sub_state, self.sub_reference]),
                 ],
             )

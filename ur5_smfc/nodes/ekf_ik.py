@@ -7,17 +7,34 @@ for velocity and acceleration) and publishes ``joint_reference`` (JointTrajector
 point with positions, velocities, accelerations), stamped as the pose. There is no IK
 service type among the standard interfaces, so IK is served as this stream.
 
+Faults. A pose the solver does not reach (out of the workspace, or not converged) and a
+malformed pose (NaN or infinite position, a quaternion of zero norm or not finite) are
+failures: the node publishes, stamped as that pose, the last valid joint position with
+zero velocity and acceleration (a held reference has no motion: the backward differences
+of a sudden stop would give a spike of -v/dt in the acceleration), counts the failure and
+reports it (``/diagnostics`` at once, WARN while it lasts; a log line at the first of a
+run of failures). It never publishes a NaN or an unconverged iterate. When a pose is
+reached again, the reference continues from the new solution, warm-started from the last
+valid one (so on the same IK branch), and the differentiation restarts there (zero
+velocity and acceleration on the first sample, two-point velocity on the second), so the
+only discontinuity is the step to where the path went meanwhile, with no derivative
+spike; the recovery is reported too. A failure on the very first pose has nothing to
+hold: nothing is published for it (a lockstep controller then never answers that state
+and the hardware's watchdog stops the arm), it is counted and reported.
+
 Parameters: ``dt_s``, the ``robot.*`` and ``ik.*`` sections (``ik.seed_rad``: the first
 seed; ``ik.solver: ekf|lm``; the solver options of ``core.ik``). ``/diagnostics`` reports
-poses solved, failures (poses not reached, for which the last valid reference was held),
-iterations and solve time.
+poses solved, failures (poses not reached or malformed, for which the last valid
+reference was held), iterations and solve time.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
@@ -25,10 +42,12 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ur5_smfc.core.errors import UnreachablePoseError
 from ur5_smfc.core.experiment import dt_from_config, ik_from_config, robot_from_config
+from ur5_smfc.core.ik import InvalidIkInputError
 from ur5_smfc.core.model import Ur5Model
-from ur5_smfc.core.reference_stream import ReferenceStream
+from ur5_smfc.core.reference_stream import ReferenceStream, ReferenceStreamState
+from ur5_smfc.core.robot import N_JOINTS
 from ur5_smfc.core.timing import DurationStats
-from ur5_smfc.nodes.conversions import joint_reference_message, pose_from_message
+from ur5_smfc.nodes.conversions import joint_reference_message, pose_from_message, stamp_to_ns
 from ur5_smfc.nodes.diagnostics import OK, WARN, Status, connection_status, diagnostic_array
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
 from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, REFERENCE_QOS
@@ -56,6 +75,7 @@ class EkfIkNode(Node):
         wall_timer(self, diag_period, self._publish_diagnostics)
         self.solved = 0
         self.start_failures = 0
+        self.recoveries = 0
         self.iterations_total = 0
         self.iterations_max = 0
         self.last_error = ""
@@ -72,25 +92,63 @@ class EkfIkNode(Node):
         self.get_logger().info(f"solved {self.solved} poses, {self.state.failures} held after failures")
 
     def _on_pose(self, msg: PoseStamped) -> None:
-        stamp_ns, pose = pose_from_message(msg)
+        stamp_ns = stamp_to_ns(msg.header.stamp)
+        was_failing = self.state.consecutive_failures > 0
         t0 = time.perf_counter()
         try:
-            step, self.state = self.stream.step(self.state, pose)
+            _, pose = pose_from_message(msg)
+            step, state = self.stream.step(self.state, pose)
         except UnreachablePoseError as err:
-            self.start_failures += 1
-            self.last_error = str(err)
-            self.get_logger().error(f"first pose not reached, nothing to hold: {err}")
+            self._nothing_to_hold(f"first pose not reached: {err}")
+            return
+        except (InvalidIkInputError, ValueError) as err:  # NaN/inf position, bad quaternion
+            if self.state.last_valid_q is None:
+                self._nothing_to_hold(f"malformed pose at {stamp_ns * 1e-9:.3f} s: {err}")
+                return
+            self.state = replace(
+                self.state,
+                failures=self.state.failures + 1,
+                consecutive_failures=self.state.consecutive_failures + 1,
+            )
+            self._held(stamp_ns, f"malformed pose at {stamp_ns * 1e-9:.3f} s: {err}")
             return
         self.solve_stats.add(time.perf_counter() - t0)
         self.solved += 1
         self.iterations_total += step.ik.iterations
         self.iterations_max = max(self.iterations_max, step.ik.iterations)
         if step.held:
-            self.last_error = f"pose at {stamp_ns * 1e-9:.3f} s not reached (residual {step.ik.residual:.2e})"
-            if self.state.consecutive_failures == 1:
-                self.get_logger().warn(f"{self.last_error}: holding the last valid reference")
+            self.state = state
+            self._held(stamp_ns, f"pose at {stamp_ns * 1e-9:.3f} s not reached (residual {step.ik.residual:.2e})")
+            return
         ref = step.reference
+        if was_failing:
+            # Restart the differences at the recovered solution: no velocity/acceleration
+            # spike from the step between the held reference and the new one.
+            ref, diff_state = self.stream.differentiator.update(self.stream.differentiator.initial_state(), ref.q)
+            state = ReferenceStreamState(
+                last_valid_q=ref.q, differentiator=diff_state, failures=state.failures, consecutive_failures=0
+            )
+        self.state = state
         self.pub.publish(joint_reference_message(stamp_ns, ref.q, ref.qd, ref.qdd))
+        if was_failing:
+            self.recoveries += 1
+            self.get_logger().info(f"pose at {stamp_ns * 1e-9:.3f} s reached again: reference recovered")
+            self._publish_diagnostics()
+
+    def _held(self, stamp_ns: int, why: str) -> None:
+        """Publish the last valid position, at rest, for the pose ``stamp_ns`` not reached."""
+        self.last_error = why
+        if self.state.consecutive_failures == 1:
+            self.get_logger().warn(f"{why}: holding the last valid reference")
+            self._publish_diagnostics()
+        zeros = np.zeros(N_JOINTS)
+        self.pub.publish(joint_reference_message(stamp_ns, self.state.last_valid_q, zeros, zeros))
+
+    def _nothing_to_hold(self, why: str) -> None:
+        self.start_failures += 1
+        self.last_error = why
+        self.get_logger().error(f"{why}; no valid reference yet, nothing published")
+        self._publish_diagnostics()
 
     def _publish_diagnostics(self) -> None:
         failures = self.state.failures + self.start_failures
@@ -98,6 +156,8 @@ class EkfIkNode(Node):
             "poses_solved": self.solved,
             "failures": failures,
             "consecutive_failures": self.state.consecutive_failures,
+            "first_pose_failures": self.start_failures,
+            "recoveries": self.recoveries,
             "iterations_mean": self.iterations_total / self.solved if self.solved else 0.0,
             "iterations_max": self.iterations_max,
             "last_error": self.last_error,

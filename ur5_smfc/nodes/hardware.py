@@ -11,9 +11,17 @@ Time modes (``use_sim_time``):
 
 - **lockstep** (``use_sim_time: true``): this node owns time. For step k it publishes
   ``/clock`` = k dt and the state stamped k dt, waits for the command stamped k dt, then
-  integrates one period and publishes step k+1. A command that does not come within
-  ``lockstep_wait_s`` of wall time, or is rejected, is replaced by the last valid one
-  (zero-order hold) and counted.
+  integrates one period and publishes step k+1. A rejected answer to step k is replaced at
+  once by the last valid command (zero-order hold). A command that does not come within
+  ``lockstep_wait_s`` of wall time is counted missing and held likewise. If the arm is
+  then moving under a held command, the controller is not keeping up, so the arm runs on
+  in real time (one period per ``dt_s`` of wall time, the command held, each period
+  counted missing) until an answer to the current state arrives, which resumes lockstep,
+  or the watchdog stops the arm; without that, a silent controller would cost
+  ``lockstep_wait_s`` of wall time per simulated period and the 0.04 s watchdog would take
+  40 x 2 s to act. With the brakes on (no valid command since the start or a reset, or a
+  protective stop) nothing moves, so time waits ``lockstep_wait_s`` a period as before: a
+  stack whose nodes come up late (the first ``/clock`` missed, say) gets going once they do.
 - **real time** (``use_sim_time: false``): a wall-clock timer of period ``dt_s`` integrates
   with the newest valid command (zero-order hold), counting commands that answer an older
   state (late) and periods with no new command (missing), with period and latency
@@ -23,10 +31,16 @@ Time modes (``use_sim_time``):
 Safety, as on the real controller: a command with NaN/inf, the wrong length or unknown
 joint names is rejected (counted, never applied); torques are clipped to the limits (150,
 150, 150, 28, 28, 28 N m); with no valid command for ``command_timeout_s`` (0.04 s as the
-UR driver's robot_receive_timeout, measured in the node's time) or a joint faster than its
-speed limit, the arm goes to a protective stop: brakes on (zero velocity, held), reported
-on ``/diagnostics``, left only through ``~/reset``. Joint position limits are hard stops.
-Time starts on ``~/start`` (or at once with ``autostart``).
+UR driver's robot_receive_timeout, measured in the node's time: simulated time in
+lockstep, wall time in real time), on ``~/stop``, or with a joint faster than its speed
+limit, the arm goes to a protective stop: brakes on (zero velocity, position held, zero
+applied torque), left only through ``~/reset``. After a reset, and before the first
+command, the brakes stay on until a valid command arrives (a command from before the stop
+is never replayed). Joint position limits are hard stops (the joint is clipped to the
+limit and its velocity zeroed). Every such event (protective stop, reset, a joint reaching
+a position limit, a new kind of rejected command) is logged and published on
+``/diagnostics`` at once, besides the periodic report. Time starts on ``~/start`` (or at
+once with ``autostart``).
 """
 
 from __future__ import annotations
@@ -55,6 +69,7 @@ from ur5_smfc.nodes.conversions import (
     joint_state_message,
     ns_to_stamp,
     pose_message,
+    stamp_to_ns,
 )
 from ur5_smfc.nodes.diagnostics import ERROR, OK, WARN, Status, connection_status, diagnostic_array
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
@@ -109,7 +124,7 @@ class Ur5Hardware(Node):
         self.create_service(Trigger, "~/start", self._srv_start)
         self.create_service(Trigger, "~/stop", self._srv_stop)
         self.create_service(Trigger, "~/reset", self._srv_reset)
-        wall_timer(self, diag_period, self._publish_diagnostics)
+        wall_timer(self, diag_period, self._periodic_diagnostics)
 
         self.k = 0
         self.t0_ns = 0
@@ -117,12 +132,18 @@ class Ur5Hardware(Node):
         self.done = False
         self.protective_stop = ""
         self.applied = np.zeros(N_JOINTS)
-        self.last_valid_command = np.zeros(N_JOINTS)
+        self.last_valid_command: np.ndarray | None = None  # None: brakes on until a valid command
         self.time_without_command_s = 0.0
+        self.at_position_limit = np.zeros(N_JOINTS, dtype=bool)
+        self.last_event = ""
+        self._warned: set[str] = set()  # warnings published since the last periodic report
+        self.current_stamp_ns = -1
+        self.stop_stamp_ns = -1  # stamp of the step in which the last protective stop began
         self.pending: tuple[int, np.ndarray] | None = None
         self.counts = {
             "steps": 0, "commands": 0, "rejected_commands": 0, "stale_commands": 0, "late_commands": 0,
-            "missing_commands": 0, "held_steps": 0, "saturated_steps": 0, "position_limit_hits": 0, "overrun_periods": 0,
+            "missing_commands": 0, "held_steps": 0, "braked_steps": 0, "saturated_steps": 0, "position_limit_hits": 0,
+            "position_limit_events": 0, "protective_stops": 0, "overrun_periods": 0,
         }
         self.last_rejection = ""
         self.period_stats = DurationStats()
@@ -131,6 +152,8 @@ class Ur5Hardware(Node):
         self._published_at = 0.0
         self._last_tick = 0.0
         self._rt_timer = None
+        self._catchup_timer = None  # lockstep: running on in real time after a missing command
+        self._catchup_origin = (0.0, 0)  # (wall time [s], step) where running on began
         self._autostart_timer = wall_timer(self, 0.2, self._autostart_once) if self.autostart else None
         if self.lockstep:
             wall_timer(self, min(0.05, self.lockstep_wait_s / 4), self._check_lockstep_wait)
@@ -191,35 +214,42 @@ class Ur5Hardware(Node):
         self._published_at = time.perf_counter()
 
     # -- commands in -----------------------------------------------------------------------
-    def _reject(self, reason: str) -> None:
+    def _reject(self, stamp_ns: int, reason: str) -> None:
+        """Count a rejected command (never applied); in lockstep an unusable answer to the
+        current step is replaced at once by the last valid command (zero-order hold)."""
         self.counts["rejected_commands"] += 1
+        if self.lockstep and self.running and stamp_ns == self.current_stamp_ns:
+            self.pending = None
+            self._integrate(None)
+            self._after_step()
         if reason != self.last_rejection:
-            self.get_logger().warn(f"effort command rejected: {reason}")
-        self.last_rejection = reason
+            self.last_rejection = reason
+            self._event(f"effort command rejected: {reason}")
 
     def _on_effort_command(self, msg: JointState) -> None:
+        stamp_ns = stamp_to_ns(msg.header.stamp)
         try:
-            stamp_ns, tau = effort_from_message(msg, JOINT_NAMES)
+            _, tau = effort_from_message(msg, JOINT_NAMES)
             tau = validate_torque(tau)
         except InvalidCommandError as err:
-            self._reject(str(err))
+            self._reject(stamp_ns, str(err))
             return
         self._accept(stamp_ns, tau)
 
     def _on_forward_command(self, msg: Float64MultiArray) -> None:
+        # An unstamped ros2_control command answers the newest state.
         try:
             tau = validate_torque(np.asarray(msg.data, dtype=float))
         except InvalidCommandError as err:
-            self._reject(str(err))
+            self._reject(self.current_stamp_ns, str(err))
             return
-        # An unstamped ros2_control command answers the newest state.
-        self._accept(getattr(self, "current_stamp_ns", 0), tau)
+        self._accept(self.current_stamp_ns, tau)
 
     def _accept(self, stamp_ns: int, tau: np.ndarray) -> None:
         self.counts["commands"] += 1
         if not self.running:
             return
-        current = getattr(self, "current_stamp_ns", -1)
+        current = self.current_stamp_ns
         if stamp_ns != current:
             if stamp_ns < current:
                 self.counts["stale_commands"] += 1
@@ -229,11 +259,15 @@ class Ur5Hardware(Node):
         self.latency_stats.add(time.perf_counter() - self._published_at)
         self.pending = (stamp_ns, tau)
         if self.lockstep:
+            self._end_catchup("an answer to the current state arrived: lockstep resumes")
             self._lockstep_advance()
 
     # -- stepping --------------------------------------------------------------------------
     def _integrate(self, tau: np.ndarray | None) -> None:
-        """One period with ``tau`` (None: hold the last valid command), watchdog and limits."""
+        """One period with ``tau`` (None: hold the last valid command), watchdog and limits.
+
+        Brakes (position held, zero velocity, zero applied torque) in a protective stop and
+        while there is no valid command to hold (before the first one, after a reset)."""
         if tau is None:
             self.counts["held_steps"] += 1
             self.time_without_command_s += self.dt_s
@@ -244,7 +278,8 @@ class Ur5Hardware(Node):
         if not self.protective_stop and self.time_without_command_s >= self.command_timeout_s - 1e-12:
             self._enter_protective_stop(f"no valid command for {self.time_without_command_s:.3f} s")
         t0 = time.perf_counter()
-        if self.protective_stop:
+        if self.protective_stop or tau is None:
+            self.counts["braked_steps"] += 1
             self.applied = np.zeros(N_JOINTS)
             self.state = PlantState(q=self.state.q, qd=np.zeros(N_JOINTS), t_s=self.state.t_s + self.dt_s)
         else:
@@ -258,6 +293,9 @@ class Ur5Hardware(Node):
         self.counts["steps"] += 1
 
     def _apply_limits(self, state: PlantState) -> PlantState:
+        """Position limits as hard stops (clip, zero that joint's velocity); a joint faster
+        than its speed limit: protective stop. A joint coming into contact with a limit is
+        an event; resting against it is counted (``position_limit_hits``, steps)."""
         q, qd = np.array(state.q), np.array(state.qd)
         low, high = self.limits.position_lower_rad, self.limits.position_upper_rad
         hit = (q < low) | (q > high)
@@ -265,17 +303,41 @@ class Ur5Hardware(Node):
             self.counts["position_limit_hits"] += 1
             q = np.clip(q, low, high)
             qd[hit] = 0.0
-            self.get_logger().warn(f"joint position limit reached at joints {np.flatnonzero(hit).tolist()}: hard stop")
+        contact = (q <= low) | (q >= high)
+        new = contact & ~self.at_position_limit
+        self.at_position_limit = contact
+        if np.any(new):
+            self.counts["position_limit_events"] += 1
+            self._event(f"joint position limit reached at joints {np.flatnonzero(new).tolist()}: hard stop")
         fast = np.abs(qd) > self.limits.speed_rad_s
         if np.any(fast):
             self._enter_protective_stop(f"joint speed limit exceeded at joints {np.flatnonzero(fast).tolist()}")
             qd = np.zeros(N_JOINTS)
         return PlantState(q=q, qd=qd, t_s=state.t_s)
 
+    def _event(self, text: str, level: bytes = WARN) -> None:
+        """Log ``text`` and publish it on /diagnostics at once (``last_event``).
+
+        Warnings (rejections, limit contacts) that can repeat every period are logged and
+        published once a diagnostics period each; their counters count every one."""
+        self.last_event = f"step {self.k}: {text}"
+        if level == WARN:
+            if text in self._warned:
+                return
+            self._warned.add(text)
+            self.get_logger().warn(text)
+        elif level == ERROR:
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
+        self._publish_diagnostics()
+
     def _enter_protective_stop(self, reason: str) -> None:
         self.protective_stop = reason
-        self.get_logger().error(f"protective stop: {reason}")
-        self._publish_diagnostics()
+        self.stop_stamp_ns = self._stamp_ns()
+        self.counts["protective_stops"] += 1
+        self._end_catchup("")
+        self._event(f"protective stop: {reason}", ERROR)
 
     def _lockstep_advance(self) -> None:
         pending, self.pending = self.pending, None
@@ -283,11 +345,43 @@ class Ur5Hardware(Node):
         self._after_step()
 
     def _check_lockstep_wait(self) -> None:
-        if not self.running or time.perf_counter() - self._published_at < self.lockstep_wait_s:
+        if not self.running or self._catchup_timer is not None:
+            return
+        if time.perf_counter() - self._published_at < self.lockstep_wait_s:
             return
         self.counts["missing_commands"] += 1
         self._integrate(None)
         self._after_step()
+        if self.running and not self.protective_stop and self.last_valid_command is not None:
+            self._event(
+                f"no command within lockstep_wait_s = {self.lockstep_wait_s} s: running on in real time "
+                "with the last valid command held"
+            )
+            self._catchup_origin = (time.perf_counter(), self.k)
+            self._catchup_timer = wall_timer(self, self.dt_s, self._lockstep_catchup)
+
+    def _lockstep_catchup(self) -> None:
+        """Lockstep with the controller lost: the held command, one period per dt of wall
+        time (the periods a late tick missed are integrated too, as in real time)."""
+        start_s, start_k = self._catchup_origin
+        target = start_k + int((time.perf_counter() - start_s) / self.dt_s)
+        while self.running and not self.protective_stop:
+            self.counts["missing_commands"] += 1
+            self._integrate(None)
+            if self.k >= target or (self.max_steps and self.k >= self.max_steps):
+                break
+        self._after_step()
+        if not self.running or self.protective_stop:
+            self._end_catchup("")
+
+    def _end_catchup(self, why: str) -> None:
+        if self._catchup_timer is None:
+            return
+        self._catchup_timer.cancel()
+        self.destroy_timer(self._catchup_timer)
+        self._catchup_timer = None
+        if why:
+            self._event(why, OK)
 
     def _after_step(self) -> None:
         if self.max_steps and self.k >= self.max_steps:
@@ -316,7 +410,7 @@ class Ur5Hardware(Node):
             self.counts["missing_commands"] += 1
             self._integrate(None)
         else:
-            if pending[0] != getattr(self, "current_stamp_ns", -1):
+            if pending[0] != self.current_stamp_ns:
                 self.counts["late_commands"] += 1
             self._integrate(pending[1])
         while self.k < target and not (self.max_steps and self.k >= self.max_steps):
@@ -346,12 +440,17 @@ class Ur5Hardware(Node):
         was = self.protective_stop
         self.protective_stop = ""
         self.time_without_command_s = 0.0
+        self.last_valid_command = None  # brakes stay on until a fresh valid command
         response.success = True
         response.message = f"reset from protective stop ({was})" if was else "nothing to reset"
-        self.get_logger().info(response.message)
+        self._event(response.message, OK)
         return response
 
     # -- diagnostics -----------------------------------------------------------------------
+    def _periodic_diagnostics(self) -> None:
+        self._warned.clear()
+        self._publish_diagnostics()
+
     def _publish_diagnostics(self) -> None:
         level = ERROR if self.protective_stop else (WARN if self.counts["rejected_commands"] else OK)
         timing = {**{f"period_{k}": v for k, v in self.period_stats.summary_us().items()}}
@@ -367,10 +466,16 @@ class Ur5Hardware(Node):
                     self.protective_stop or ("running" if self.running else ("finished" if self.done else "waiting")),
                     {
                         "step": self.k,
+                        "stamp_ns": self.current_stamp_ns,
                         "finished": self.done,
                         "mode": "lockstep" if self.lockstep else "realtime",
                         "protective_stop": bool(self.protective_stop),
+                        "protective_stop_stamp_ns": self.stop_stamp_ns,
+                        "brakes_on": bool(self.protective_stop) or self.last_valid_command is None,
+                        "time_without_command_s": round(self.time_without_command_s, 9),
+                        "joints_at_position_limit": np.flatnonzero(self.at_position_limit).tolist(),
                         "last_rejection": self.last_rejection,
+                        "last_event": self.last_event,
                         **self.counts,
                     },
                 ),

@@ -1,0 +1,221 @@
+"""Fault injection on the orchestration: a node killed mid-run, a bad experiment file.
+
+- ``run_experiment`` (in this process): ur5_hardware is killed with SIGKILL by its PID a
+  little way into a lockstep run (the PIDs come from the ``on_start`` hook, the moment
+  from the progress callback). Expected: :class:`NodeDiedError` naming the node, its PID
+  and exit status; the four others stopped cleanly (exit status 0) and gone; the bag
+  complete, readable without recovery, and holding every message up to the fault (each
+  stream gapless from step 0, the commands answering every state but the last at most);
+  ``summary.json`` saying what failed.
+- ``scripts/run_experiment.py`` (a subprocess, as a user runs it): smfc_controller is
+  killed by a PID found in /proc (a child of the script), once the bag grows. Expected:
+  exit status 1, the node and its exit status on stderr, no process left, the bag kept.
+- Bad experiment files: exit status 2 naming the key, before anything starts (no output
+  directory, no bag, no process).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ur5_smfc.bag.reader import BagReader
+from ur5_smfc.core.experiment import experiment_from_dict
+from ur5_smfc.launch.experiment_run import NodeDiedError, RunOptions, run_experiment
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "run_experiment.py"
+DEADLINE_S = 120.0
+STEP_NS = 1_000_000
+# 3 s of the default reference: long enough to be killed well before its end.
+EXPERIMENT = {"name": "fault", "trajectory": {"kind": "paper_2", "radius_m": 0.1, "duration_s": 3.0}}
+NODE_NAMES = ("bag_recorder", "ur5_hardware", "smfc_controller", "ekf_ik", "trajectory_publisher")
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` is a live process (not gone, not a zombie)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _children(pid: int) -> dict[str, int]:
+    """The node processes started by ``pid``: {executable name: pid}, read from /proc."""
+    out: dict[str, int] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                argv = f.read().split(b"\0")
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid != pid:
+            continue
+        for arg in argv[:2]:
+            name = os.path.basename(arg.decode(errors="replace"))
+            if name in NODE_NAMES:
+                out[name] = int(entry)
+    return out
+
+
+def _check_bag_up_to_the_fault(bag: Path, steps_planned: int) -> dict[str, int]:
+    """The bag opens strictly and every stream is gapless from step 0 up to where it stopped."""
+    with BagReader(bag) as reader:
+        counts = {name: t.count for name, t in reader.topics().items()}
+        states = reader.joint_states()
+        commands = reader.joint_states("/effort_command")
+        tcp = reader.poses()
+        refs = reader.joint_trajectory_points("/joint_reference")
+        poses = reader.poses("/cartesian_reference")
+        clock = [m.message.clock for m in reader.messages(["/clock"])]
+    n = len(states.stamp_ns)
+    assert 0 < n < steps_planned, "the fault was not mid-run"
+    np.testing.assert_array_equal(states.stamp_ns, np.arange(n) * STEP_NS)
+    np.testing.assert_array_equal(tcp.stamp_ns, np.arange(len(tcp.stamp_ns)) * STEP_NS)
+    assert len(tcp.stamp_ns) in (n - 1, n)
+    m = len(commands.stamp_ns)
+    np.testing.assert_array_equal(commands.stamp_ns, np.arange(m) * STEP_NS)
+    assert m in (n - 1, n)  # every state answered but perhaps the very last
+    assert len(refs.stamp_ns) >= m and len(poses.stamp_ns) >= len(refs.stamp_ns)
+    np.testing.assert_array_equal(refs.stamp_ns, np.arange(len(refs.stamp_ns)) * STEP_NS)
+    np.testing.assert_array_equal(poses.stamp_ns, np.arange(len(poses.stamp_ns)) * STEP_NS)
+    clock_ns = [c.sec * 10**9 + c.nanosec for c in clock]
+    assert clock_ns == list(range(0, 10 * STEP_NS * len(clock_ns), 10 * STEP_NS))  # every 10 steps
+    assert np.all(np.isfinite(states.position)) and np.all(np.isfinite(commands.effort))
+    return counts
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_node_killed_mid_run_ends_the_run_naming_it_and_keeps_the_bag(tmp_path: Path) -> None:
+    config = experiment_from_dict(EXPERIMENT)
+    pids: dict[str, int] = {}
+    killed: list[float] = []  # (simulated time [s], wall time [s]) of the kill
+
+    def on_start(started: Any) -> None:
+        pids.update(started)
+
+    def progress(sim_s: float, total_s: float, note: str) -> None:
+        del total_s, note
+        if not killed and sim_s >= 0.1:
+            os.kill(pids["ur5_hardware"], signal.SIGKILL)
+            killed.extend((sim_s, time.monotonic()))
+
+    with pytest.raises(NodeDiedError) as info:
+        run_experiment(config, tmp_path, RunOptions(mode="lockstep"), progress=progress, on_start=on_start)
+    ended_s = time.monotonic() - killed[1] if killed else float("nan")
+    err = info.value
+    assert killed, "the run ended before the fault could be injected"
+    assert (err.node, err.pid, err.exit_status) == ("ur5_hardware", pids["ur5_hardware"], -signal.SIGKILL)
+    assert f"node ur5_hardware (pid {err.pid}) died with exit status -9 (killed by SIGKILL)" in str(err)
+    # the others were stopped cleanly, and nothing is left running
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["exit_codes"] == {"trajectory_publisher": 0, "ekf_ik": 0, "smfc_controller": 0,
+                                     "ur5_hardware": -9, "bag_recorder": 0}
+    assert summary["failed_node"] == {"node": "ur5_hardware", "pid": err.pid, "exit_status": -9}
+    assert "died with exit status -9" in summary["failure"]
+    assert set(pids) == set(NODE_NAMES) and not any(_alive(pid) for pid in pids.values())
+    # the bag is kept, complete, and holds every message up to the fault
+    assert (tmp_path / "bag" / "metadata.yaml").is_file()
+    counts = _check_bag_up_to_the_fault(tmp_path / "bag", config.steps)
+    print(f"\nkilled ur5_hardware at {killed[0]:.3f} s simulated; the bag holds {counts['/joint_states']} states, "
+          f"{counts['/effort_command']} commands of {config.steps} planned; the run ended {ended_s:.2f} s after the "
+          f"kill (the others stopped, the bag analysed)")
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_the_script_exits_non_zero_naming_the_dead_node(tmp_path: Path) -> None:
+    config_file = tmp_path / "fault.yaml"
+    config_file.write_text(json.dumps(EXPERIMENT))  # JSON is YAML
+    out = tmp_path / "out"
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    script = subprocess.Popen(
+        [sys.executable, str(SCRIPT), "--config", str(config_file), "--out", str(out)],
+        stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    )
+    try:
+        mcap = out / "bag" / "bag.mcap"
+        deadline = time.monotonic() + DEADLINE_S
+        children: dict[str, int] = {}
+        while not (mcap.is_file() and mcap.stat().st_size > 200_000):  # steps are being recorded
+            assert script.poll() is None, script.communicate()
+            assert time.monotonic() < deadline, "the run never got going"
+            children = _children(script.pid) or children
+            time.sleep(0.02)
+        children = _children(script.pid)
+        assert set(children) == set(NODE_NAMES), children
+        os.kill(children["smfc_controller"], signal.SIGKILL)
+        stdout, stderr = script.communicate(timeout=DEADLINE_S)
+    finally:
+        if script.poll() is None:
+            script.kill()
+            script.communicate()
+    assert script.returncode == 1, (stdout, stderr)
+    pid = children["smfc_controller"]
+    assert f"node smfc_controller (pid {pid}) died with exit status -9 (killed by SIGKILL)" in stderr
+    assert not any(_alive(p) for p in children.values())
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["failed_node"]["node"] == "smfc_controller"
+    assert (out / "bag" / "metadata.yaml").is_file()
+    _check_bag_up_to_the_fault(out / "bag", summary["steps_planned"])
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        ("trajectory: {kind: paper_2, radius_m: 0.1\n", "yaml="),  # unclosed mapping
+        ("- just\n- a list\n", "experiment="),
+        ("trajectory: {kind: paper_2, radius_m: 0.1}\ncontroler: {law: pd}\n", "controler="),
+        ("trajectory: {kind: paper_2, radius_m: 0.1}\ndt_s: 0.5\n", "dt_s=0.5 is invalid: expected a period in [0.0001, 0.01] s"),
+        ("trajectory: {kind: paper_2, radius_m: 0.1}\ncontroller: {law: smfc, lambda: -1.0}\n",
+         "controller.lambda=-1.0 is invalid"),
+        ("trajectory: {kind: paper_2, radius_m: 0.1}\nuncertainty: {max_relative_error: 0.9}\n",
+         "uncertainty.max_relative_error=0.9 is invalid"),
+        ("trajectory: {kind: paper_2, radius_m: 0.1}\nplant: {friction: glue}\n", "plant.friction='glue' is invalid"),
+        ("trajectory: {kind: paper_2, radius_m: 0.1, duration_s: -1.0}\n", "trajectory.duration_s"),
+        ("trajectory: {kind: paper_2, radius_m: 1.0, duration_s: 1.0}\n", "out of reach"),
+    ],
+    ids=["yaml-syntax", "not-a-mapping", "unknown-section", "dt_s", "controller.lambda",
+         "uncertainty", "plant.friction", "trajectory.duration_s", "unreachable-trajectory"],
+)
+def test_a_bad_experiment_file_fails_before_anything_starts(
+    text: str, key: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sys.path.insert(0, str(SCRIPT.parent))
+    try:
+        import run_experiment as script  # scripts/run_experiment.py
+    finally:
+        sys.path.remove(str(SCRIPT.parent))
+    config_file = tmp_path / "bad.yaml"
+    config_file.write_text(text)
+    out = tmp_path / "out"
+    before = set(_children(os.getpid()))
+    assert script.main(["--config", str(config_file), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert key in err, err
+    assert str(config_file) in err or "out of reach" in err
+    assert not (out / "bag").exists() and not (out / "logs").exists()
+    assert set(_children(os.getpid())) == before  # no node was started
+
+
+def test_out_of_range_run_options_are_refused_naming_the_option() -> None:
+    from ur5_smfc.core.errors import ConfigurationError
+
+    for name, value in (("diagnostics_period_s", 0.0), ("stop_timeout_s", -1.0), ("ready_timeout_s", float("nan"))):
+        with pytest.raises(ConfigurationError, match=f"{name}=.* is invalid: expected a number in"):
+            RunOptions(**{name: value})
