@@ -80,7 +80,7 @@ def _check_bag_up_to_the_fault(bag: Path, steps_planned: int) -> dict[str, int]:
         commands = reader.joint_states("/effort_command")
         tcp = reader.poses()
         refs = reader.joint_trajectory_points("/joint_reference")
-        poses = reader.poses("/cartesian_reference")
+        poses = reader.poses("/cartesian_path")
         clock = [m.message.clock for m in reader.messages(["/clock"])]
     n = len(states.stamp_ns)
     assert 0 < n < steps_planned, "the fault was not mid-run"

@@ -1,17 +1,23 @@
 """From a stream of Cartesian poses to the controller's joint reference, one step at a time.
 
-This is what the ``ekf_ik`` node does with each ``cartesian_reference`` and what the
-in-process simulation does with each sample of the trajectory, so both call it:
+This is what the ``ekf_ik`` node does with each reference pose and what the in-process
+simulation does with each sample of the trajectory, so both call it:
 
-1. solve the pose by inverse kinematics, warm-started from the last solution (the first
-   solve from the configured seed);
-2. if the solve did not converge, keep the last valid solution (never publish a jump or
-   a NaN), count the failure, and keep going: the next reachable pose is solved from the
-   last valid solution, so the stream recovers by itself;
-3. differentiate the joint solutions (``core.joint_reference``) into (q_d, qd_d, qdd_d).
+1. solve the pose by inverse kinematics, warm-started from the last valid solution (the
+   first solve from the configured seed);
+2. if the pose is not reached (IK not converged) or is malformed (NaN or infinite
+   position, a rotation that is not one), hold: the reference is the last valid solution
+   at rest (zero velocity and acceleration), never a NaN or an unconverged iterate, and
+   the failure is counted;
+3. otherwise differentiate the joint solutions (``core.joint_reference``) into
+   (q_d, qd_d, qdd_d). After a hold the differences restart at the recovered solution, so
+   the only step is how far the path moved meanwhile, with no velocity or acceleration
+   spike; the next reachable pose is solved from the last valid solution, so the stream
+   stays on its branch and recovers by itself.
 
-The very first pose must be solved: with nothing valid to hold, an unreachable start
-raises :class:`~ur5_smfc.core.errors.UnreachablePoseError`.
+The very first pose must be solved: with nothing valid to hold, an unreachable or
+malformed start raises :class:`~ur5_smfc.core.errors.UnreachablePoseError` (or the IK's
+input error).
 """
 
 from __future__ import annotations
@@ -21,10 +27,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ur5_smfc.core.errors import UnreachablePoseError
-from ur5_smfc.core.ik import EkfIk, IkResult, LevenbergMarquardtIk
+from ur5_smfc.core.ik import EkfIk, IkResult, InvalidIkInputError, LevenbergMarquardtIk
 from ur5_smfc.core.joint_reference import JointReference, JointReferenceDifferentiator, JointReferenceState
+from ur5_smfc.core.robot import N_JOINTS
 
 __all__ = ["ReferenceStreamState", "ReferenceStep", "ReferenceStream"]
+
+_AT_REST = np.zeros(N_JOINTS)
+_AT_REST.setflags(write=False)
 
 
 @dataclass(frozen=True, eq=False)
@@ -34,23 +44,35 @@ class ReferenceStreamState:
     Attributes:
         last_valid_q: last converged IK solution [rad] (None before the first pose).
         differentiator: state of the joint-reference differentiator.
-        failures: number of poses not reached so far.
-        consecutive_failures: poses not reached since the last one reached.
+        failures: number of poses not reached (or malformed) so far.
+        consecutive_failures: such poses since the last one reached.
+        recoveries: times the stream came back after failures.
     """
 
     last_valid_q: np.ndarray | None
     differentiator: JointReferenceState
     failures: int = 0
     consecutive_failures: int = 0
+    recoveries: int = 0
 
 
 @dataclass(frozen=True, eq=False)
 class ReferenceStep:
-    """One step's output: the joint reference and the IK solve behind it."""
+    """One step's output.
+
+    Attributes:
+        reference: the joint reference for this pose.
+        ik: the IK solve behind it (None for a malformed pose).
+        held: the pose was not used: the last valid solution is held at rest.
+        recovered: the first pose reached after failures.
+        error: why the pose was not used ("" when it was).
+    """
 
     reference: JointReference
-    ik: IkResult
+    ik: IkResult | None
     held: bool
+    recovered: bool = False
+    error: str = ""
 
 
 class ReferenceStream:
@@ -72,17 +94,43 @@ class ReferenceStream:
 
         Raises:
             UnreachablePoseError: the first pose of the stream is not reached.
+            InvalidIkInputError: the first pose of the stream is malformed.
         """
         seed = self.seed_q if state.last_valid_q is None else state.last_valid_q
-        result = self.ik.solve(pose, seed)
-        if result.converged:
-            q, failures, consecutive = result.q, state.failures, 0
-        elif state.last_valid_q is None:
-            raise UnreachablePoseError(pose, result.residual, result.iterations)
-        else:
-            q, failures, consecutive = state.last_valid_q, state.failures + 1, state.consecutive_failures + 1
-        reference, diff_state = self.differentiator.update(state.differentiator, q)
+        try:
+            result: IkResult | None = self.ik.solve(pose, seed)
+        except InvalidIkInputError as err:
+            if state.last_valid_q is None:
+                raise
+            return self._hold(state, None, f"malformed pose: {err}")
+        assert result is not None
+        if not result.converged:
+            if state.last_valid_q is None:
+                raise UnreachablePoseError(pose, result.residual, result.iterations)
+            return self._hold(state, result, f"pose not reached (residual {result.residual:.2e})")
+        recovered = state.consecutive_failures > 0
+        diff_state = self.differentiator.initial_state() if recovered else state.differentiator
+        reference, diff_state = self.differentiator.update(diff_state, result.q)
         new_state = ReferenceStreamState(
-            last_valid_q=reference.q, differentiator=diff_state, failures=failures, consecutive_failures=consecutive
+            last_valid_q=reference.q,
+            differentiator=diff_state,
+            failures=state.failures,
+            consecutive_failures=0,
+            recoveries=state.recoveries + int(recovered),
         )
-        return ReferenceStep(reference=reference, ik=result, held=not result.converged), new_state
+        return ReferenceStep(reference=reference, ik=result, held=False, recovered=recovered), new_state
+
+    @staticmethod
+    def _hold(
+        state: ReferenceStreamState, result: IkResult | None, why: str
+    ) -> tuple[ReferenceStep, ReferenceStreamState]:
+        assert state.last_valid_q is not None
+        reference = JointReference(state.last_valid_q, _AT_REST, _AT_REST)
+        new_state = ReferenceStreamState(
+            last_valid_q=state.last_valid_q,
+            differentiator=state.differentiator,
+            failures=state.failures + 1,
+            consecutive_failures=state.consecutive_failures + 1,
+            recoveries=state.recoveries,
+        )
+        return ReferenceStep(reference=reference, ik=result, held=True, error=why), new_state

@@ -148,7 +148,8 @@ def simulate(
         out["q_ref"][k], out["qd_ref"][k], out["qdd_ref"][k] = ref.q, ref.qd, ref.qdd
         pose_ref[k] = target
         pose[k] = exp.model.forward_kinematics(state.q)
-        iterations[k], converged[k] = ref_step.ik.iterations, ref_step.ik.converged
+        iterations[k] = ref_step.ik.iterations if ref_step.ik is not None else 0
+        converged[k] = not ref_step.held
         saturated[k] = plant_step.saturated
         state = plant_step.state
         if progress is not None and ((k + 1) % progress_every == 0 or k + 1 == n):

@@ -245,8 +245,8 @@ def expected_connections(mode: str) -> dict[str, dict[str, int]]:
     expected = {
         "ur5_hardware": {"pub /joint_states": 2 if lockstep else 3, "pub /tcp_pose": 1, "sub /effort_command": 1},
         "smfc_controller": {"pub /effort_command": 2, "sub /joint_states": 1, "sub /joint_reference": 1},
-        "ekf_ik": {"pub /joint_reference": 2, "sub /cartesian_reference": 1},
-        "trajectory_publisher": {"pub /cartesian_reference": 2, ("sub /clock" if lockstep else "sub /joint_states"): 1},
+        "ekf_ik": {"pub /joint_reference": 2, "sub /cartesian_path": 1},
+        "trajectory_publisher": {"pub /cartesian_path": 2, ("sub /clock" if lockstep else "sub /joint_states"): 1},
     }
     if lockstep:
         expected["ur5_hardware"]["pub /clock"] = 2
@@ -374,7 +374,7 @@ def run_experiment(
                 t_ready = time.monotonic()
                 probe.wait_for_nodes([n for _, n in NODES], timeout_s=options.ready_timeout_s, watch=processes)
                 topics = {
-                    "/effort_command": (1, 2), "/cartesian_reference": (1, 2),
+                    "/effort_command": (1, 2), "/cartesian_path": (1, 2),
                     "/joint_reference": (1, 2), "/tcp_pose": (1, 1), "/diagnostics": (3, 1),
                     "/joint_states": (1, 2 if options.mode == "lockstep" else 3),
                 }

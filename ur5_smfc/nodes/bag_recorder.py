@@ -64,6 +64,7 @@ DEFAULT_TOPICS: tuple[str, ...] = (
     "/effort_command:sensor_msgs/msg/JointState",
     "/forward_effort_controller/commands:std_msgs/msg/Float64MultiArray",
     "/cartesian_reference:geometry_msgs/msg/PoseStamped",
+    "/cartesian_path:nav_msgs/msg/Path",
     "/joint_reference:trajectory_msgs/msg/JointTrajectory",
     "/tcp_pose:geometry_msgs/msg/PoseStamped",
     "/diagnostics:diagnostic_msgs/msg/DiagnosticArray",

@@ -45,7 +45,7 @@ from ur5_smfc.core.experiment import dt_from_config, nominal_model_from_config, 
 from ur5_smfc.core.model import Ur5Model
 from ur5_smfc.nodes.conversions import (
     effort_command_message,
-    joint_reference_from_message,
+    joint_reference_points,
     joint_state_arrays,
 )
 from ur5_smfc.nodes.diagnostics import OK, WARN, Status, connection_status, diagnostic_array
@@ -157,19 +157,21 @@ class SmfcController(Node):
         self._command(stamp, q, qd, ref)
 
     def _on_reference(self, msg: JointTrajectory) -> None:
+        """Store every point of the message, each for its instant header + time_from_start."""
         try:
-            stamp, q_d, qd_d, qdd_d = joint_reference_from_message(msg)
+            points = joint_reference_points(msg)
         except InvalidCommandError as err:
             self._bad_input("joint reference", err)
             return
-        ref = (q_d, qd_d, qdd_d)
-        if not all(np.all(np.isfinite(x)) for x in ref):
-            self._bad_input("joint reference", ValueError("non-finite values"))
-            return
-        self.references[stamp] = ref
-        self.newest_reference_ns = stamp if self.newest_reference_ns is None else max(stamp, self.newest_reference_ns)
-        if self.lockstep:
-            self._answer_ready(stamp)
+        for stamp, q_d, qd_d, qdd_d in points:
+            ref = (q_d, qd_d, qdd_d)
+            if not (np.all(np.isfinite(q_d)) and np.all(np.isfinite(qd_d)) and np.all(np.isfinite(qdd_d))):
+                self._bad_input("joint reference", ValueError("non-finite values"))
+                continue
+            self.references[stamp] = ref
+            self.newest_reference_ns = stamp if self.newest_reference_ns is None else max(stamp, self.newest_reference_ns)
+            if self.lockstep:
+                self._answer_ready(stamp)
 
     def _answer_ready(self, stamp: int) -> None:
         if stamp in self.states and stamp in self.references:

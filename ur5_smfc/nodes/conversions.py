@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
@@ -30,8 +31,12 @@ __all__ = [
     "effort_from_message",
     "pose_message",
     "pose_from_message",
+    "path_message",
+    "poses_from_path",
     "joint_reference_message",
+    "joint_trajectory_message",
     "joint_reference_from_message",
+    "joint_reference_points",
 ]
 
 NS_PER_S = 1_000_000_000
@@ -135,38 +140,86 @@ def pose_from_message(msg: PoseStamped) -> tuple[int, np.ndarray]:
     return stamp_to_ns(msg.header.stamp), pose
 
 
+def path_message(stamps_ns: Sequence[int], poses: Sequence[np.ndarray], frame_id: str = "base") -> Path:
+    """nav_msgs/Path of several reference poses, each PoseStamped with its own stamp."""
+    msg = Path()
+    msg.header.stamp = ns_to_stamp(stamps_ns[0])
+    msg.header.frame_id = frame_id
+    msg.poses = [pose_message(t, p, frame_id) for t, p in zip(stamps_ns, poses, strict=True)]
+    return msg
+
+
+def poses_from_path(msg: Path) -> list[tuple[int, np.ndarray]]:
+    """[(stamp [ns], 4x4 pose)] of a Path; a pose whose quaternion is not a rotation comes
+    back as NaN (the IK then treats it as malformed)."""
+    out = []
+    for item in msg.poses:
+        try:
+            out.append(pose_from_message(item))
+        except ValueError:
+            out.append((stamp_to_ns(item.header.stamp), np.full((4, 4), np.nan)))
+    return out
+
+
+def joint_trajectory_message(
+    stamps_ns: Sequence[int], references: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]],
+    names: Sequence[str] = JOINT_NAMES,
+) -> JointTrajectory:
+    """trajectory_msgs/JointTrajectory of one or more reference instants: header.stamp is the
+    first instant, point i holds positions [rad], velocities [rad/s] and accelerations
+    [rad/s^2] for header.stamp + time_from_start."""
+    msg = JointTrajectory()
+    msg.header.stamp = ns_to_stamp(stamps_ns[0])
+    msg.joint_names = list(names)
+    for stamp, (q, qd, qdd) in zip(stamps_ns, references, strict=True):
+        point = JointTrajectoryPoint()
+        point.positions = q.tolist()
+        point.velocities = qd.tolist()
+        point.accelerations = qdd.tolist()
+        offset = int(stamp) - int(stamps_ns[0])
+        point.time_from_start = Duration(sec=offset // NS_PER_S, nanosec=offset % NS_PER_S)
+        msg.points.append(point)
+    return msg
+
+
 def joint_reference_message(
     stamp_ns: int, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, names: Sequence[str] = JOINT_NAMES
 ) -> JointTrajectory:
-    """trajectory_msgs/JointTrajectory with one point (time_from_start 0) holding the
-    reference positions [rad], velocities [rad/s] and accelerations [rad/s^2] for the
-    instant ``stamp_ns``."""
-    msg = JointTrajectory()
-    msg.header.stamp = ns_to_stamp(stamp_ns)
-    msg.joint_names = list(names)
-    point = JointTrajectoryPoint()
-    point.positions = q.tolist()
-    point.velocities = qd.tolist()
-    point.accelerations = qdd.tolist()
-    point.time_from_start = Duration(sec=0, nanosec=0)
-    msg.points = [point]
-    return msg
+    """A one-point :func:`joint_trajectory_message` for the instant ``stamp_ns``."""
+    return joint_trajectory_message([stamp_ns], [(q, qd, qdd)], names)
+
+
+def joint_reference_points(
+    msg: JointTrajectory, names: Sequence[str] = JOINT_NAMES
+) -> list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]:
+    """[(stamp [ns], q_d, qd_d, qdd_d)] of every point (stamp = header + time_from_start);
+    missing velocities or accelerations are zero.
+
+    Raises:
+        InvalidCommandError: no point, or names/lengths that do not match.
+    """
+    if len(msg.points) == 0:
+        raise InvalidCommandError("joint reference holds no point")
+    base = stamp_to_ns(msg.header.stamp)
+    zeros = [0.0] * N_JOINTS
+    out = []
+    for point in msg.points:
+        q = _ordered(msg.joint_names, point.positions, "positions", names)
+        qd = _ordered(msg.joint_names, point.velocities if len(point.velocities) else zeros, "velocities", names)
+        qdd = _ordered(msg.joint_names, point.accelerations if len(point.accelerations) else zeros, "accelerations", names)
+        offset = int(point.time_from_start.sec) * NS_PER_S + int(point.time_from_start.nanosec)
+        out.append((base + offset, q, qd, qdd))
+    return out
 
 
 def joint_reference_from_message(
     msg: JointTrajectory, names: Sequence[str] = JOINT_NAMES
 ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
-    """(stamp [ns], q_d, qd_d, qdd_d) of a one-point JointTrajectory; missing velocities or
-    accelerations are zero.
+    """(stamp [ns], q_d, qd_d, qdd_d) of a one-point JointTrajectory.
 
     Raises:
         InvalidCommandError: not exactly one point, or names/lengths that do not match.
     """
     if len(msg.points) != 1:
         raise InvalidCommandError(f"joint reference must hold exactly one point, got {len(msg.points)}")
-    point = msg.points[0]
-    zeros = [0.0] * N_JOINTS
-    q = _ordered(msg.joint_names, point.positions, "positions", names)
-    qd = _ordered(msg.joint_names, point.velocities if len(point.velocities) else zeros, "velocities", names)
-    qdd = _ordered(msg.joint_names, point.accelerations if len(point.accelerations) else zeros, "accelerations", names)
-    return stamp_to_ns(msg.header.stamp), q, qd, qdd
+    return joint_reference_points(msg, names)[0]

@@ -1,11 +1,16 @@
 """ekf_ik: EKF inverse kinematics as a stream, Cartesian reference in, joint reference out.
 
-Subscribes ``cartesian_reference`` (PoseStamped); for each pose, in order, runs
+Subscribes ``cartesian_reference`` (PoseStamped, one pose a message) and
+``cartesian_path`` (nav_msgs/Path, several poses a message, each with its own stamp, as
+the trajectory publisher batches them); for each pose, in order, runs
 :class:`~ur5_smfc.core.reference_stream.ReferenceStream` (EKF IK warm-started from the last
-solution, the last valid solution held when a pose is not reached, backward differences
-for velocity and acceleration) and publishes ``joint_reference`` (JointTrajectory, one
-point with positions, velocities, accelerations), stamped as the pose. There is no IK
-service type among the standard interfaces, so IK is served as this stream.
+solution, the last valid solution held at rest when a pose is not reached or malformed,
+backward differences for velocity and acceleration) and publishes ``joint_reference``
+(JointTrajectory): one message for each message received, with one point per pose
+(positions, velocities, accelerations; header.stamp + time_from_start = the pose's stamp).
+Batching the 1 kHz reference streams divides their per-message overhead by the batch
+size. There is no IK service type among the standard interfaces, so IK is served as this
+stream.
 
 Faults. A pose the solver does not reach (out of the workspace, or not converged) and a
 malformed pose (NaN or infinite position, a quaternion of zero norm or not finite) are
@@ -32,11 +37,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
@@ -44,10 +49,9 @@ from ur5_smfc.core.errors import UnreachablePoseError
 from ur5_smfc.core.experiment import dt_from_config, ik_from_config, robot_from_config
 from ur5_smfc.core.ik import InvalidIkInputError
 from ur5_smfc.core.model import Ur5Model
-from ur5_smfc.core.reference_stream import ReferenceStream, ReferenceStreamState
-from ur5_smfc.core.robot import N_JOINTS
+from ur5_smfc.core.reference_stream import ReferenceStream
 from ur5_smfc.core.timing import DurationStats
-from ur5_smfc.nodes.conversions import joint_reference_message, pose_from_message, stamp_to_ns
+from ur5_smfc.nodes.conversions import joint_trajectory_message, pose_from_message, poses_from_path, stamp_to_ns
 from ur5_smfc.nodes.diagnostics import OK, WARN, Status, connection_status, diagnostic_array
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
 from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, REFERENCE_QOS
@@ -72,10 +76,10 @@ class EkfIkNode(Node):
         self.pub = self.create_publisher(JointTrajectory, "joint_reference", REFERENCE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.sub_pose = self.create_subscription(PoseStamped, "cartesian_reference", self._on_pose, REFERENCE_QOS)
+        self.sub_path = self.create_subscription(Path, "cartesian_path", self._on_path, REFERENCE_QOS)
         wall_timer(self, diag_period, self._publish_diagnostics)
         self.solved = 0
         self.start_failures = 0
-        self.recoveries = 0
         self.iterations_total = 0
         self.iterations_max = 0
         self.last_error = ""
@@ -93,56 +97,48 @@ class EkfIkNode(Node):
 
     def _on_pose(self, msg: PoseStamped) -> None:
         stamp_ns = stamp_to_ns(msg.header.stamp)
-        was_failing = self.state.consecutive_failures > 0
-        t0 = time.perf_counter()
         try:
             _, pose = pose_from_message(msg)
-            step, state = self.stream.step(self.state, pose)
-        except UnreachablePoseError as err:
-            self._nothing_to_hold(f"first pose not reached: {err}")
-            return
-        except (InvalidIkInputError, ValueError) as err:  # NaN/inf position, bad quaternion
-            if self.state.last_valid_q is None:
-                self._nothing_to_hold(f"malformed pose at {stamp_ns * 1e-9:.3f} s: {err}")
-                return
-            self.state = replace(
-                self.state,
-                failures=self.state.failures + 1,
-                consecutive_failures=self.state.consecutive_failures + 1,
-            )
-            self._held(stamp_ns, f"malformed pose at {stamp_ns * 1e-9:.3f} s: {err}")
-            return
-        self.solve_stats.add(time.perf_counter() - t0)
-        self.solved += 1
-        self.iterations_total += step.ik.iterations
-        self.iterations_max = max(self.iterations_max, step.ik.iterations)
-        if step.held:
-            self.state = state
-            self._held(stamp_ns, f"pose at {stamp_ns * 1e-9:.3f} s not reached (residual {step.ik.residual:.2e})")
-            return
-        ref = step.reference
-        if was_failing:
-            # Restart the differences at the recovered solution: no velocity/acceleration
-            # spike from the step between the held reference and the new one.
-            ref, diff_state = self.stream.differentiator.update(self.stream.differentiator.initial_state(), ref.q)
-            state = ReferenceStreamState(
-                last_valid_q=ref.q, differentiator=diff_state, failures=state.failures, consecutive_failures=0
-            )
-        self.state = state
-        self.pub.publish(joint_reference_message(stamp_ns, ref.q, ref.qd, ref.qdd))
-        if was_failing:
-            self.recoveries += 1
-            self.get_logger().info(f"pose at {stamp_ns * 1e-9:.3f} s reached again: reference recovered")
-            self._publish_diagnostics()
+        except ValueError:
+            pose = np.full((4, 4), np.nan)  # not a rotation: malformed, held by the stream
+        self._solve_and_publish([(stamp_ns, pose)])
 
-    def _held(self, stamp_ns: int, why: str) -> None:
-        """Publish the last valid position, at rest, for the pose ``stamp_ns`` not reached."""
-        self.last_error = why
-        if self.state.consecutive_failures == 1:
-            self.get_logger().warn(f"{why}: holding the last valid reference")
-            self._publish_diagnostics()
-        zeros = np.zeros(N_JOINTS)
-        self.pub.publish(joint_reference_message(stamp_ns, self.state.last_valid_q, zeros, zeros))
+    def _on_path(self, msg: Path) -> None:
+        if msg.poses:
+            self._solve_and_publish(poses_from_path(msg))
+
+    def _solve_and_publish(self, poses: list[tuple[int, np.ndarray]]) -> None:
+        """Run the reference stream over ``poses`` in order; publish one JointTrajectory."""
+        stamps: list[int] = []
+        references = []
+        for stamp_ns, pose in poses:
+            t0 = time.perf_counter()
+            try:
+                step, self.state = self.stream.step(self.state, pose)
+            except UnreachablePoseError as err:
+                self._nothing_to_hold(f"first pose not reached (at {stamp_ns * 1e-9:.3f} s): {err}")
+                continue
+            except InvalidIkInputError as err:
+                self._nothing_to_hold(f"malformed first pose (at {stamp_ns * 1e-9:.3f} s): {err}")
+                continue
+            self.solve_stats.add(time.perf_counter() - t0)
+            if step.ik is not None:
+                self.solved += 1
+                self.iterations_total += step.ik.iterations
+                self.iterations_max = max(self.iterations_max, step.ik.iterations)
+            if step.held:
+                self.last_error = f"pose at {stamp_ns * 1e-9:.3f} s: {step.error}"
+                if self.state.consecutive_failures == 1:
+                    self.get_logger().warn(f"{self.last_error}: holding the last valid reference")
+                    self._publish_diagnostics()
+            elif step.recovered:
+                self.get_logger().info(f"pose at {stamp_ns * 1e-9:.3f} s reached again: reference recovered")
+                self._publish_diagnostics()
+            ref = step.reference
+            stamps.append(stamp_ns)
+            references.append((ref.q, ref.qd, ref.qdd))
+        if stamps:
+            self.pub.publish(joint_trajectory_message(stamps, references))
 
     def _nothing_to_hold(self, why: str) -> None:
         self.start_failures += 1
@@ -157,7 +153,7 @@ class EkfIkNode(Node):
             "failures": failures,
             "consecutive_failures": self.state.consecutive_failures,
             "first_pose_failures": self.start_failures,
-            "recoveries": self.recoveries,
+            "recoveries": self.state.recoveries,
             "iterations_mean": self.iterations_total / self.solved if self.solved else 0.0,
             "iterations_max": self.iterations_max,
             "last_error": self.last_error,
@@ -170,7 +166,7 @@ class EkfIkNode(Node):
                 self.get_clock().now().to_msg(),
                 [
                     Status("ekf_ik: solver", "ekf_ik", level, message, values),
-                    connection_status("ekf_ik", [self.pub], [self.sub_pose]),
+                    connection_status("ekf_ik", [self.pub], [self.sub_pose, self.sub_path]),
                 ],
             )
         )

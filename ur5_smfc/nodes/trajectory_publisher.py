@@ -5,7 +5,9 @@ default: the paper's trajectory 2 with radius 0.1 m), ``lead_steps``, ``frame_id
 
 - lockstep (``use_sim_time: true``): follows ``/clock``: on hearing step k it publishes, in
   order, every pose up to step k + ``lead_steps`` (the first burst at step 0), stamped
-  j dt with the pose at t_j = j dt. Staying a bounded number of steps ahead keeps the IK
+  j dt with the pose at t_j = j dt, ``batch_size`` poses a message (nav_msgs/Path on
+  ``cartesian_path``; with ``batch_size: 1`` one PoseStamped a message on
+  ``cartesian_reference``): batching divides the per-message cost of the 1 kHz stream. Staying a bounded number of steps ahead keeps the IK
   node busy while the controller and the arm exchange the current step, without flooding.
 - real time: time starts with the arm's: the first ``joint_states`` message gives t0 (its
   stamp, the arm's step 0); then a wall timer of period ``dt_s`` publishes, in order, every
@@ -21,14 +23,16 @@ from collections.abc import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from ur5_smfc.core.errors import ConfigurationError
 from ur5_smfc.core.experiment import dt_from_config, n_steps
 from ur5_smfc.core.simulation import step_time_s
 from ur5_smfc.core.trajectory import trajectory_from_config
-from ur5_smfc.nodes.conversions import pose_message, stamp_to_ns
+from ur5_smfc.nodes.conversions import path_message, pose_message, stamp_to_ns
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
 from ur5_smfc.nodes.diagnostics import OK, Status, connection_status, diagnostic_array
 from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, LOCKSTEP_QOS, REFERENCE_QOS, stream_qos
@@ -57,7 +61,17 @@ class TrajectoryPublisher(Node):
         self.trajectory = trajectory_from_config(config)
         self.steps = n_steps(self.trajectory.duration_s, self.dt_s)
         self.next_step = 0
-        self.pub = self.create_publisher(PoseStamped, "cartesian_reference", REFERENCE_QOS)
+        self.batch = declare(
+            self, "batch_size", 10,
+            "poses a message: 1 publishes PoseStamped on cartesian_reference, more nav_msgs/Path on cartesian_path",
+            1, 1000,
+        )
+        if self.batch > 1 and self.batch > self.lead_steps:
+            raise ConfigurationError("batch_size", self.batch, f"at most lead_steps = {self.lead_steps}")
+        if self.batch == 1:
+            self.pub = self.create_publisher(PoseStamped, "cartesian_reference", REFERENCE_QOS)
+        else:
+            self.pub = self.create_publisher(Path, "cartesian_path", REFERENCE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         diag_period = declare(self, "diagnostics_period_s", 1.0, "wall period of /diagnostics [s]", 0.01, 60.0)
         wall_timer(self, diag_period, self._publish_diagnostics)
@@ -92,16 +106,26 @@ class TrajectoryPublisher(Node):
             )
         )
 
-    def _publish(self, k: int, stamp_ns: int) -> None:
-        pose = self.trajectory.pose(step_time_s(k, self.dt_s))
-        self.pub.publish(pose_message(stamp_ns, pose, self.frame_id))
+    def _publish_up_to(self, horizon: int, t0_ns: int) -> None:
+        """Publish, in order and in batches, every pose of step <= ``horizon`` (stamped
+        t0 + j dt); a batch goes out once its last pose is within the horizon, the last
+        (partial) batch at the end of the trajectory."""
+        horizon = min(horizon, self.steps - 1)
+        while self.next_step <= horizon:
+            count = min(self.batch, self.steps - self.next_step)
+            if self.next_step + count - 1 > horizon:
+                return
+            ks = range(self.next_step, self.next_step + count)
+            stamps = [t0_ns + k * self.dt_ns for k in ks]
+            poses = [self.trajectory.pose(step_time_s(k, self.dt_s)) for k in ks]
+            if self.batch == 1:
+                self.pub.publish(pose_message(stamps[0], poses[0], self.frame_id))
+            else:
+                self.pub.publish(path_message(stamps, poses, self.frame_id))
+            self.next_step += count
 
     def _on_clock(self, msg: Clock) -> None:
-        k_now = stamp_to_ns(msg.clock) // self.dt_ns
-        horizon = min(k_now + self.lead_steps, self.steps - 1)
-        while self.next_step <= horizon:
-            self._publish(self.next_step, self.next_step * self.dt_ns)
-            self.next_step += 1
+        self._publish_up_to(stamp_to_ns(msg.clock) // self.dt_ns + self.lead_steps, 0)
 
     def _on_first_state(self, msg: JointState) -> None:
         if self._timer is None:
@@ -110,10 +134,8 @@ class TrajectoryPublisher(Node):
             self._tick()
 
     def _tick(self) -> None:
-        horizon_ns = self.get_clock().now().nanoseconds + self.lead_steps * self.dt_ns
-        while self.next_step < self.steps and self.t0_ns + self.next_step * self.dt_ns <= horizon_ns:
-            self._publish(self.next_step, self.t0_ns + self.next_step * self.dt_ns)
-            self.next_step += 1
+        now_step = (self.get_clock().now().nanoseconds - self.t0_ns) // self.dt_ns
+        self._publish_up_to(now_step + self.lead_steps, self.t0_ns)
 
 
 def main(args: Sequence[str] | None = None) -> int:
