@@ -278,7 +278,7 @@ def test_topic_spec_parsing() -> None:
 
     spec = parse_topic_spec("/joint_states:sensor_msgs/msg/JointState")
     assert (spec.name, spec.msgtype) == ("/joint_states", "sensor_msgs/msg/JointState")
-    assert len({parse_topic_spec(t).name for t in DEFAULT_TOPICS}) == len(DEFAULT_TOPICS) == 9
+    assert len({parse_topic_spec(t).name for t in DEFAULT_TOPICS}) == len(DEFAULT_TOPICS) == 10
     for bad in ("/joint_states", "/a:sensor_msgs/JointState", ":std_msgs/msg/String", "/a/:std_msgs/msg/String"):
         with pytest.raises(ConfigurationError):
             parse_topic_spec(bad)

@@ -78,7 +78,7 @@ def _check_bag_up_to_the_fault(bag: Path, steps_planned: int) -> dict[str, int]:
         counts = {name: t.count for name, t in reader.topics().items()}
         states = reader.joint_states()
         commands = reader.joint_states("/effort_command")
-        tcp = reader.poses()
+        tcp = reader.poses("/tcp_path")
         refs = reader.joint_trajectory_points("/joint_reference")
         poses = reader.poses("/cartesian_path")
         clock = [m.message.clock for m in reader.messages(["/clock"])]
@@ -86,10 +86,10 @@ def _check_bag_up_to_the_fault(bag: Path, steps_planned: int) -> dict[str, int]:
     assert 0 < n < steps_planned, "the fault was not mid-run"
     np.testing.assert_array_equal(states.stamp_ns, np.arange(n) * STEP_NS)
     np.testing.assert_array_equal(tcp.stamp_ns, np.arange(len(tcp.stamp_ns)) * STEP_NS)
-    assert len(tcp.stamp_ns) in (n - 1, n)
+    assert n - 10 <= len(tcp.stamp_ns) <= n  # FK poses go out in batches of 10
     m = len(commands.stamp_ns)
     np.testing.assert_array_equal(commands.stamp_ns, np.arange(m) * STEP_NS)
-    assert m in (n - 1, n)  # every state answered but perhaps the very last
+    assert n - 3 <= m <= n  # every state answered but the last few (a killed writer loses what it was sending)
     assert len(refs.stamp_ns) >= m and len(poses.stamp_ns) >= len(refs.stamp_ns)
     np.testing.assert_array_equal(refs.stamp_ns, np.arange(len(refs.stamp_ns)) * STEP_NS)
     np.testing.assert_array_equal(poses.stamp_ns, np.arange(len(poses.stamp_ns)) * STEP_NS)

@@ -59,13 +59,14 @@ def test_bag_holds_every_message_and_opens_with_both_readers(lockstep_run: tuple
     with AnyReader([out / "bag"]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     steps = summary["steps_planned"]
-    for topic in ("/joint_states", "/effort_command", "/tcp_pose"):
+    for topic in ("/joint_states", "/effort_command"):
         assert counts[topic] == steps, (topic, counts)
     # The reference streams come in batches of 10 instants (nav_msgs/Path, JointTrajectory).
-    assert counts["/cartesian_path"] == counts["/joint_reference"] == (steps + 9) // 10
+    assert counts["/cartesian_path"] == counts["/joint_reference"] == counts["/tcp_path"] == (steps + 9) // 10
     assert counts.get("/cartesian_reference", 0) == 0
     with BagReader(out / "bag") as bag:
         assert len(bag.poses("/cartesian_path").stamp_ns) == steps
+        np.testing.assert_array_equal(bag.poses("/tcp_path").stamp_ns, np.arange(steps) * 1_000_000)
         points = bag.joint_trajectory_points("/joint_reference")
         np.testing.assert_array_equal(points.stamp_ns, np.arange(steps) * 1_000_000)
     assert counts["/clock"] == (steps + 9) // 10  # /clock every 10 steps

@@ -153,7 +153,9 @@ class TopicNames:
     """Topic names of the streams the analysis reads (defaults: the ur5_smfc stack).
 
     ``cartesian_reference`` (one pose per message) and ``cartesian_path`` (batched,
-    nav_msgs/Path) both carry desired poses; either or both may be in a bag.
+    nav_msgs/Path) both carry desired poses; either or both may be in a bag. The actual
+    pose comes from ``tcp_pose`` (PoseStamped) or, where that topic has no messages, from
+    ``tcp_path`` (batched, nav_msgs/Path).
     """
 
     joint_states: str = "/joint_states"
@@ -161,6 +163,7 @@ class TopicNames:
     cartesian_reference: str = "/cartesian_reference"
     cartesian_path: str = "/cartesian_path"
     tcp_pose: str = "/tcp_pose"
+    tcp_path: str = "/tcp_path"
     effort_command: str = "/effort_command"
     diagnostics: str = "/diagnostics"
 
@@ -571,7 +574,8 @@ def analyze_bag(
         cr_parts = [
             (topic, bag.poses(topic)) for topic in (names.cartesian_reference, names.cartesian_path) if topic in present
         ]
-        tcp = bag.poses(names.tcp_pose) if names.tcp_pose in present else None
+        tcp_topic = next((t for t in (names.tcp_pose, names.tcp_path) if t in present), names.tcp_pose)
+        tcp = bag.poses(tcp_topic) if tcp_topic in present else None
         ec = bag.joint_states(names.effort_command, JOINT_NAMES) if names.effort_command in present else None
         diag = bag.diagnostics(names.diagnostics) if names.diagnostics in present else {}
         topic_info = _topic_dict(available)
@@ -594,7 +598,7 @@ def analyze_bag(
     cartesian_reason: str | None = None
     if tcp is None:
         cartesian_reason = (
-            f"position and orientation figures need {names.tcp_pose} (the actual flange pose; "
+            f"position and orientation figures need {names.tcp_pose} or {names.tcp_path} (the actual flange pose; "
             "it cannot be computed from the joints without the robot model), which "
             f"{lacks(names.tcp_pose)}: joint-space figures only"
         )
@@ -642,7 +646,7 @@ def analyze_bag(
     if cartesian_reason is None:
         assert cr_stream is not None and tcp is not None
         streams[cr_stream.topic] = cr_stream
-        streams[names.tcp_pose] = _Stream.of(names.tcp_pose, tcp.stamp_ns)
+        streams[tcp_topic] = _Stream.of(tcp_topic, tcp.stamp_ns)
     if tau_values is not None and tau_stream_topic not in streams:
         streams[tau_stream_topic] = _Stream.of(tau_stream_topic, tau_stamps)
     common = streams[names.joint_states].stamp_ns
@@ -679,7 +683,7 @@ def analyze_bag(
     p_ref = R_ref = p = R = None
     if cartesian_reason is None:
         assert cr is not None and cr_stream is not None and tcp is not None
-        cr_s, tcp_s = cr_stream, streams[names.tcp_pose]
+        cr_s, tcp_s = cr_stream, streams[tcp_topic]
         p_ref = cr_s.take(common, cr.position)
         R_ref = quaternion_to_matrix(cr_s.take(common, cr.quaternion_wxyz))
         p = tcp_s.take(common, tcp.position)

@@ -243,7 +243,7 @@ def expected_connections(mode: str) -> dict[str, dict[str, int]]:
     """Matched endpoints every node must report before time starts (``<node>: connections``)."""
     lockstep = mode == "lockstep"
     expected = {
-        "ur5_hardware": {"pub /joint_states": 2 if lockstep else 3, "pub /tcp_pose": 1, "sub /effort_command": 1},
+        "ur5_hardware": {"pub /joint_states": 2 if lockstep else 3, "pub /tcp_path": 1, "sub /effort_command": 1},
         "smfc_controller": {"pub /effort_command": 2, "sub /joint_states": 1, "sub /joint_reference": 1},
         "ekf_ik": {"pub /joint_reference": 2, "sub /cartesian_path": 1},
         "trajectory_publisher": {"pub /cartesian_path": 2, ("sub /clock" if lockstep else "sub /joint_states"): 1},
@@ -375,7 +375,7 @@ def run_experiment(
                 probe.wait_for_nodes([n for _, n in NODES], timeout_s=options.ready_timeout_s, watch=processes)
                 topics = {
                     "/effort_command": (1, 2), "/cartesian_path": (1, 2),
-                    "/joint_reference": (1, 2), "/tcp_pose": (1, 1), "/diagnostics": (3, 1),
+                    "/joint_reference": (1, 2), "/tcp_path": (1, 1), "/diagnostics": (3, 1),
                     "/joint_states": (1, 2 if options.mode == "lockstep" else 3),
                 }
                 if options.mode == "lockstep":

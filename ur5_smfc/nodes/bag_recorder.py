@@ -67,6 +67,7 @@ DEFAULT_TOPICS: tuple[str, ...] = (
     "/cartesian_path:nav_msgs/msg/Path",
     "/joint_reference:trajectory_msgs/msg/JointTrajectory",
     "/tcp_pose:geometry_msgs/msg/PoseStamped",
+    "/tcp_path:nav_msgs/msg/Path",
     "/diagnostics:diagnostic_msgs/msg/DiagnosticArray",
 )
 """Every topic of the stack (see docs DESIGN.md), as ``name:package/msg/Type``."""

@@ -51,6 +51,7 @@ from collections.abc import Sequence
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -70,6 +71,7 @@ from ur5_smfc.nodes.conversions import (
     ns_to_stamp,
     pose_message,
     stamp_to_ns,
+    path_message,
 )
 from ur5_smfc.nodes.diagnostics import ERROR, OK, WARN, Status, connection_status, diagnostic_array
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare, section
@@ -102,7 +104,11 @@ class Ur5Hardware(Node):
         self.autostart = declare(
             self, "autostart", True, "start time once a controller is connected, without waiting for ~/start"
         )
-        self.publish_tcp = declare(self, "publish_tcp_pose", True, "publish tcp_pose (FK of measured joints)")
+        self.publish_tcp = declare(self, "publish_tcp_pose", True, "publish the FK of the measured joints")
+        self.tcp_batch = declare(
+            self, "tcp_batch_size", 10,
+            "FK poses a message: 1 publishes PoseStamped on tcp_pose, more nav_msgs/Path on tcp_path", 1, 1000,
+        )
         diag_period = declare(self, "diagnostics_period_s", 1.0, "wall period of /diagnostics [s]", 0.01, 60.0)
         self.model = Ur5Model(robot_from_config(section(self, "robot")))
         self.plant = plant_from_config(section(self, "plant"), self.model, self.dt_s)
@@ -114,7 +120,12 @@ class Ur5Hardware(Node):
 
         qos = stream_qos(self.lockstep)
         self.pub_state = self.create_publisher(JointState, "joint_states", qos)
-        self.pub_tcp = self.create_publisher(PoseStamped, "tcp_pose", TCP_POSE_QOS)
+        if self.tcp_batch == 1:
+            self.pub_tcp = self.create_publisher(PoseStamped, "tcp_pose", TCP_POSE_QOS)
+        else:
+            self.pub_tcp = self.create_publisher(Path, "tcp_path", TCP_POSE_QOS)
+        self._tcp_stamps: list[int] = []
+        self._tcp_poses: list[np.ndarray] = []
         self.pub_clock = self.create_publisher(Clock, "/clock", LOCKSTEP_QOS) if self.lockstep else None
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.sub_effort = self.create_subscription(JointState, "effort_command", self._on_effort_command, qos)
@@ -169,8 +180,15 @@ class Ur5Hardware(Node):
         return False
 
     def on_shutdown(self) -> None:
-        """Log the final counts."""
+        """Publish the FK poses still batched, log the final counts."""
+        self._flush_tcp()
         self.get_logger().info(f"stopped at step {self.k}: {self.counts}")
+
+    def _flush_tcp(self) -> None:
+        """Publish the batched FK poses (nav_msgs/Path on tcp_path), if any."""
+        if self._tcp_stamps:
+            self.pub_tcp.publish(path_message(self._tcp_stamps, self._tcp_poses))
+            self._tcp_stamps, self._tcp_poses = [], []
 
     def _autostart_once(self) -> None:
         """Start once a controller is connected: a joint_states reader and an effort writer."""
@@ -210,7 +228,14 @@ class Ur5Hardware(Node):
         if self.pub_clock is not None and self.k % self.clock_every == 0:
             self.pub_clock.publish(Clock(clock=ns_to_stamp(stamp_ns)))
         if self.publish_tcp:
-            self.pub_tcp.publish(pose_message(stamp_ns, self.model.forward_kinematics(self.state.q)))
+            pose = self.model.forward_kinematics(self.state.q)
+            if self.tcp_batch == 1:
+                self.pub_tcp.publish(pose_message(stamp_ns, pose))
+            else:
+                self._tcp_stamps.append(stamp_ns)
+                self._tcp_poses.append(pose)
+                if len(self._tcp_stamps) >= self.tcp_batch:
+                    self._flush_tcp()
         self._published_at = time.perf_counter()
 
     # -- commands in -----------------------------------------------------------------------
@@ -387,6 +412,7 @@ class Ur5Hardware(Node):
         if self.max_steps and self.k >= self.max_steps:
             self.running = False
             self.done = True
+            self._flush_tcp()
             self.get_logger().info(f"reached max_steps = {self.max_steps}: time stops")
             self._publish_diagnostics()
             return
