@@ -129,6 +129,8 @@ class RunOptions:
         diagnostics_period_s: wall period of the nodes' /diagnostics [s].
         pin_cpus: give the control loop (ur5_hardware, smfc_controller, which take turns
             in lockstep) the first CPU and the other nodes the rest (needs 2 CPUs or more).
+        realtime_priority: in real-time mode, the SCHED_FIFO priority of the control loop
+            (ur5_hardware, smfc_controller), as ros2_control runs its loop; None: none.
     """
 
     mode: str = "lockstep"
@@ -141,6 +143,7 @@ class RunOptions:
     stop_timeout_s: float = 10.0
     diagnostics_period_s: float = 0.5
     pin_cpus: bool = True
+    realtime_priority: int | None = 50
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
@@ -368,6 +371,11 @@ def run_experiment(
                     NodeProcess(
                         executable, domain=domain, log_dir=log_dir, node_name=name,
                         params_files=[params_file], prefix=options.prefix, cpus=cpus.get(name),
+                        realtime_priority=(
+                            options.realtime_priority
+                            if options.mode == "realtime" and name in ("ur5_hardware", "smfc_controller")
+                            else None
+                        ),
                     ).start()
                 )
             with ReadinessProbe(domain) as probe:
@@ -442,6 +450,14 @@ def run_experiment(
                 exit_codes[recorder.label] = recorder.stop(options.stop_timeout_s) if recorder.is_alive() else recorder.returncode
             summary["exit_codes"] = exit_codes
             summary["pids"] = {p.label: p.pid for p in processes}
+            summary["scheduling"] = {
+                p.label: {
+                    "cpus": sorted(p.cpus) if p.cpus is not None else None,
+                    "sched_fifo_priority": None if p.realtime_priority is None or p.realtime_refused
+                    else p.realtime_priority,
+                }
+                for p in processes
+            }
             summary["executables"] = {p.label: str(p.executable) for p in processes}
             summary["peak_rss_mb"] = {p.label: p.peak_rss_mb for p in processes}
             if baseline is not None:

@@ -178,6 +178,10 @@ class NodeProcess:
         prefix: install prefix holding ``lib/ur5_smfc/<executable>``.
         extra_env: additional environment variables (not the isolation ones).
         cpus: CPUs the process (and every thread it starts) may run on; None: any.
+        realtime_priority: SCHED_FIFO priority (1-99) of the process and its threads, as
+            ros2_control gives its control loop; None: the normal scheduler. Needs root or
+            CAP_SYS_NICE: where refused, the process runs with the normal scheduler and
+            ``realtime_refused`` says so.
     """
 
     def __init__(
@@ -197,9 +201,14 @@ class NodeProcess:
         prefix: Path | None = None,
         extra_env: Mapping[str, str] | None = None,
         cpus: Iterable[int] | None = None,
+        realtime_priority: int | None = None,
     ) -> None:
         self.executable = resolve_executable(executable, prefix=prefix)
         self.cpus = None if cpus is None else frozenset(int(c) for c in cpus)
+        if realtime_priority is not None and not 1 <= int(realtime_priority) <= 99:
+            raise ConfigurationError("realtime_priority", realtime_priority, "a SCHED_FIFO priority in 1..99")
+        self.realtime_priority = realtime_priority
+        self.realtime_refused = False
         self.label = label or node_name or self.executable.name
         if not re.match(r"^[A-Za-z0-9_.-]+$", self.label):
             raise ConfigurationError("label", self.label, "letters, digits, '_', '.', '-'")
@@ -320,12 +329,17 @@ class NodeProcess:
                 env=self.env,
                 start_new_session=True,
                 pass_fds=(self.domain.fileno(),),
-                preexec_fn=None if self.cpus is None else self._pin,
+                preexec_fn=self._pin if self.cpus is not None else None,
             )
         except OSError as error:
             self._close_logs()
             raise ProcessStartError(f"{self.label}: cannot start {self.command[0]}: {error}") from error
         self._started_s = time.monotonic()
+        if self.realtime_priority is not None:
+            try:  # before the interpreter has started any thread: they all inherit it
+                os.sched_setscheduler(self._popen.pid, os.SCHED_FIFO, os.sched_param(self.realtime_priority))
+            except (PermissionError, OSError):
+                self.realtime_refused = True
         return self
 
     def _pin(self) -> None:
