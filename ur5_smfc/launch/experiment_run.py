@@ -48,7 +48,7 @@ from ur5_smfc.core.errors import ConfigurationError, Ur5SmfcError
 from ur5_smfc.core.experiment import ExperimentConfig, build_experiment
 from ur5_smfc.core.feasibility import check_trajectory
 from ur5_smfc.core.simulation import initial_joint_positions
-from ur5_smfc.launch.environment import DomainLease, acquire_domain
+from ur5_smfc.launch.environment import acquire_domain
 from ur5_smfc.launch.process import NodeProcess, write_params_file
 from ur5_smfc.launch.readiness import ReadinessProbe
 

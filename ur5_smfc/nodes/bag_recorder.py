@@ -25,13 +25,11 @@ Parameters (all read-only, loadable from a ``--params-file``):
 from __future__ import annotations
 
 import importlib
-import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import rclpy
@@ -47,6 +45,7 @@ from rclpy.task import Future
 from ur5_smfc.bag.errors import BagWriteError
 from ur5_smfc.bag.writer import DEFAULT_CHUNK_SIZE_BYTES, MSGTYPE_PATTERN, BagConnection, BagWriter
 from ur5_smfc.core.errors import ConfigurationError
+from ur5_smfc.nodes.runtime import StopFlag
 
 __all__ = [
     "DEFAULT_TOPICS",
@@ -281,36 +280,13 @@ class BagRecorder(Node):
         return counts
 
 
-class _StopRequests:
-    """SIGINT/SIGTERM handler state: the first signal asks to drain, the next to stop now."""
-
-    def __init__(self) -> None:
-        self.count = 0
-        self.last_signal = ""
-        self._previous: dict[int, Any] = {}
-
-    def install(self) -> None:
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            self._previous[signum] = signal.signal(signum, self._handle)
-
-    def restore(self) -> None:
-        for signum, handler in self._previous.items():
-            signal.signal(signum, handler)
-        self._previous.clear()
-
-    def _handle(self, signum: int, frame: FrameType | None) -> None:
-        del frame
-        self.count += 1
-        self.last_signal = signal.Signals(signum).name
-
-
-def _spin(executor: Any, stop: _StopRequests, recorder: BagRecorder) -> None:
+def _spin(executor: Any, stop: StopFlag, recorder: BagRecorder) -> None:
     """Record until a stop signal, then drain what was already delivered."""
     never = Future()
     while stop.count == 0:
         executor.spin_until_future_complete(never, timeout_sec=_SPIN_SLICE_S)
         recorder.flush_if_due()
-    recorder.get_logger().info(f"{stop.last_signal} received: taking the messages still pending")
+    recorder.get_logger().info(f"{stop.signal_name} received: taking the messages still pending")
     deadline = time.monotonic() + recorder.drain_timeout_s
     while stop.count == 1 and time.monotonic() < deadline:
         if recorder.seconds_since_last_message >= recorder.drain_quiet_s:
@@ -324,7 +300,7 @@ def main(args: Sequence[str] | None = None) -> int:
     Returns:
         Exit status: 0 on a clean stop, 1 on a configuration or bag error.
     """
-    stop = _StopRequests()
+    stop = StopFlag()
     stop.install()  # before rclpy.init, which is told not to install its own handlers
     rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
     recorder: BagRecorder | None = None
