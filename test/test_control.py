@@ -499,3 +499,14 @@ def test_partitions_other_than_default_are_used() -> None:
     t = law.terms(st, (Q0, np.zeros(6)), (Q0 + 1e-3, np.zeros(6), np.zeros(6)))
     np.testing.assert_allclose(t.h, firing_strengths(np.full(6, 1e-3), np.zeros(6), coarse))
     np.testing.assert_allclose(t.w, firing_strengths(np.full(6, 1e-3), np.zeros(6), default_partition()))
+
+
+def test_hold_torque_is_gravity_compensation_with_damping() -> None:
+    from ur5_smfc.core.control import hold_torque
+    from ur5_smfc.core.model import NominalModel, Ur5Model
+    from ur5_smfc.core.robot import robot_parameters
+
+    nominal = NominalModel(Ur5Model(robot_parameters("paper")), seed=1)
+    q, qd = np.full(6, 0.3), np.array([0.1, -0.2, 0.0, 0.4, 0.0, -1.0])
+    np.testing.assert_allclose(hold_torque(nominal, q, qd, 5.0), nominal.gravity(q) - 5.0 * qd)
+    np.testing.assert_array_equal(hold_torque(nominal, q, np.zeros(6), 5.0), nominal.gravity(q))

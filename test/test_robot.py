@@ -56,12 +56,10 @@ def test_link_inertias_are_physical() -> None:
         assert eig[0] > 0 and eig[2] <= eig[0] + eig[1]
 
 
-def test_link_centres_are_consistent_with_cylinder_offsets() -> None:
-    # Offsets are measured from each link's common centre of mass, so their mass-weighted
-    # mean is close to zero (to the rounding of the published millimetre values).
-    link1 = kufieta_model_c_links()[0]
-    assert abs(3.0 * -12.29 + 0.7 * 52.71) < 0.1
-    assert link1.mass_kg == pytest.approx(3.7)
+def test_link_masses_are_the_sums_of_their_cylinders() -> None:
+    # Kufieta's published link masses equal the sums of the cylinder masses they are built from.
+    masses = [link.mass_kg for link in kufieta_model_c_links()]
+    np.testing.assert_allclose(masses, [3.7, 8.393, 2.275, 1.219, 1.219, 0.1879], rtol=1e-12)
 
 
 @pytest.mark.parametrize(

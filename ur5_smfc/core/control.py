@@ -149,6 +149,7 @@ __all__ = [
     "PdParameters",
     "PdLaw",
     "control_law_from_config",
+    "hold_torque",
 ]
 
 #: Smallest diagonal element of the UR5's M(q) per joint over the joint space [kg m^2]
@@ -713,6 +714,12 @@ _LAWS: dict[str, tuple[type, type, dict[str, str]]] = {
     "smc": (SmcLaw, SmcParameters, _SMC_KEYS),
     "pd": (PdLaw, PdParameters, _PD_KEYS),
 }
+
+
+def hold_torque(model: NominalDynamics, q: ArrayLike, qd: ArrayLike, damping_nm_s_rad: float) -> np.ndarray:
+    """The safe hold without a usable reference: tau = G_n(q) - d qd [N m] (gravity
+    compensation with damping; no tracking)."""
+    return model.gravity(np.asarray(q, dtype=float)) - damping_nm_s_rad * np.asarray(qd, dtype=float)
 
 
 def control_law_from_config(

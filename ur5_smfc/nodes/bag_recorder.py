@@ -45,6 +45,7 @@ from rclpy.task import Future
 from ur5_smfc.bag.errors import BagWriteError
 from ur5_smfc.bag.writer import DEFAULT_CHUNK_SIZE_BYTES, MSGTYPE_PATTERN, BagConnection, BagWriter
 from ur5_smfc.core.errors import ConfigurationError
+from ur5_smfc.nodes.qos import LOCKSTEP_QOS
 from ur5_smfc.nodes.runtime import StopFlag
 
 __all__ = [
@@ -78,13 +79,8 @@ DEFAULT_TOPICS: tuple[str, ...] = (
 # resource limits are reached the reliable protocol throttles the writer instead of losing
 # samples. A reliable reader matches reliable writers only; VOLATILE matches both
 # durabilities. The depth field is ignored under KEEP_ALL.
-RECORD_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_ALL,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
-"""QoS of the recorder's subscriptions (reliable, keep all, volatile)."""
+RECORD_QOS = LOCKSTEP_QOS
+"""QoS of the recorder's subscriptions (reliable, keep all, volatile: the stack's lockstep QoS)."""
 
 # Best effort for topics whose publishers are best effort: the standard clock QoS
 # (rclcpp::ClockQoS, rclpy's TimeSource: KEEP_LAST(1), BEST_EFFORT) and sensor-data QoS.

@@ -39,7 +39,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from ur5_smfc.core.control import control_law_from_config
+from ur5_smfc.core.control import control_law_from_config, hold_torque
 from ur5_smfc.core.errors import ConfigurationError, InvalidCommandError
 from ur5_smfc.core.experiment import dt_from_config, nominal_model_from_config, robot_from_config
 from ur5_smfc.core.model import Ur5Model
@@ -191,7 +191,7 @@ class SmfcController(Node):
 
     def _hold(self, stamp: int, q: np.ndarray, qd: np.ndarray, reason: str, detail: str) -> None:
         """Answer state ``stamp`` with the safe hold: gravity compensation with damping."""
-        tau = self.nominal.gravity(q) - self.hold_damping * qd
+        tau = hold_torque(self.nominal, q, qd, self.hold_damping)
         self.pub.publish(effort_command_message(stamp, tau))
         self.counts["holds"] += 1
         self.last_issue = f"{reason} ({detail})"
