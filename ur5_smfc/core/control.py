@@ -217,7 +217,16 @@ class ControlLaw(Protocol):
     def step(
         self, state: Any, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike], dt_s: float
     ) -> tuple[np.ndarray, Any]:
-        """One control period: (tau [N m] (6,), new state)."""
+        """One control period: (tau [N m] (6,), new state); ``torque`` then ``update``."""
+        ...
+
+    def torque(self, state: Any, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike]) -> tuple[np.ndarray, Any]:
+        """The command of this period, (tau [N m] (6,), what ``update`` needs), the state unchanged
+        (a real-time controller sends tau before it spends time on the update)."""
+        ...
+
+    def update(self, state: Any, pending: Any, dt_s: float) -> Any:
+        """The state after the period whose ``torque`` returned ``pending``."""
         ...
 
 
@@ -239,7 +248,13 @@ def _unpack(measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike]) ->
         q_d, qd_d, qdd_d = reference
     except (TypeError, ValueError) as exc:
         raise ValueError("reference must be a triple (q_d, qd_d, qdd_d)") from exc
-    return (
+    try:  # one conversion and one finiteness check for the five vectors (the 1 kHz path)
+        stacked = np.array((q, qd, q_d, qd_d, qdd_d), dtype=float)
+    except (TypeError, ValueError):
+        stacked = None
+    if stacked is not None and stacked.shape == (5, N_JOINTS) and np.isfinite(stacked).all():
+        return stacked[0], stacked[1], stacked[2], stacked[3], stacked[4]
+    return (  # the checks one by one name the faulty vector
         _vector(q, "q"),
         _vector(qd, "qd"),
         _vector(q_d, "q_d"),
@@ -533,6 +548,17 @@ class SmfcLaw:
         t = self.terms(state, measurement, reference)
         return t.tau, self.adapt(state, t, dt)
 
+    def torque(
+        self, state: SmfcState, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike]
+    ) -> tuple[np.ndarray, SmfcTerms]:
+        """Eq. (28): (tau [N m] (6,), its terms, which :meth:`update` adapts from)."""
+        t = self.terms(state, measurement, reference)
+        return t.tau, t
+
+    def update(self, state: SmfcState, pending: SmfcTerms, dt_s: float) -> SmfcState:
+        """Eq. (44) from the terms :meth:`torque` returned (:meth:`adapt`)."""
+        return self.adapt(state, pending, _check_dt(dt_s))
+
 
 # --------------------------------------------------------------------------------------------
 # SMC
@@ -613,6 +639,12 @@ class SmcLaw:
     ) -> tuple[np.ndarray, EmptyState]:
         """Torque of the SMC law; returns (tau [N m] (6,), the same empty state)."""
         _check_dt(dt_s)
+        return self.torque(state, measurement, reference)[0], state
+
+    def torque(
+        self, state: EmptyState, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike]
+    ) -> tuple[np.ndarray, None]:
+        """(tau [N m] (6,), None): the SMC law has nothing to update."""
         if not isinstance(state, EmptyState):
             raise ValueError(f"state must be an EmptyState, got {type(state).__name__}")
         q, qd, q_d, qd_d, qdd_d = _unpack(measurement, reference)
@@ -623,7 +655,12 @@ class SmcLaw:
         s = edot + lam * e
         M, c, g = _model_terms(self.model, q, qd)
         tau = M @ (qdd_d + lam * edot) + c + g + K * np.clip(s * inv_phi, -1.0, 1.0) + Kd * s
-        return tau, state
+        return tau, None
+
+    def update(self, state: EmptyState, pending: None, dt_s: float) -> EmptyState:
+        """No state: ``state`` itself."""
+        _check_dt(dt_s)
+        return state
 
 
 # --------------------------------------------------------------------------------------------
@@ -675,6 +712,12 @@ class PdLaw:
     ) -> tuple[np.ndarray, EmptyState]:
         """Torque of the PD law; returns (tau [N m] (6,), the same empty state)."""
         _check_dt(dt_s)
+        return self.torque(state, measurement, reference)[0], state
+
+    def torque(
+        self, state: EmptyState, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike]
+    ) -> tuple[np.ndarray, None]:
+        """(tau [N m] (6,), None): the PD law has nothing to update."""
         if not isinstance(state, EmptyState):
             raise ValueError(f"state must be an EmptyState, got {type(state).__name__}")
         q, qd, q_d, qd_d, _ = _unpack(measurement, reference)
@@ -682,7 +725,12 @@ class PdLaw:
         if g.shape != (N_JOINTS,):
             raise ValueError(f"nominal model returned G of shape {g.shape}")
         tau = np.asarray(self.params.kp_nm_rad) * (q_d - q) + np.asarray(self.params.kd_nm_s_rad) * (qd_d - qd) + g
-        return tau, state
+        return tau, None
+
+    def update(self, state: EmptyState, pending: None, dt_s: float) -> EmptyState:
+        """No state: ``state`` itself."""
+        _check_dt(dt_s)
+        return state
 
 
 # --------------------------------------------------------------------------------------------

@@ -25,11 +25,13 @@
 7. computes ``summary.json`` from the bag (:func:`ur5_smfc.analysis.bag_analysis.
    metrics_from_bag`, the same function ``analyze_bag.py`` uses) plus the run's timing,
    the peak memory of every node and, in real time, a bare 1 kHz sleep loop measured
-   alongside as the baseline for late and missing periods.
+   alongside, scheduled as the hardware node, as the baseline for late and missing
+   periods.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -48,6 +50,7 @@ from ur5_smfc.core.errors import ConfigurationError, Ur5SmfcError
 from ur5_smfc.core.experiment import ExperimentConfig, build_experiment
 from ur5_smfc.core.feasibility import check_trajectory
 from ur5_smfc.core.simulation import initial_joint_positions
+from ur5_smfc.launch.cpu_latency import CpuLatencyRequest
 from ur5_smfc.launch.environment import acquire_domain
 from ur5_smfc.launch.process import NodeProcess, write_params_file
 from ur5_smfc.launch.readiness import ReadinessProbe
@@ -127,10 +130,15 @@ class RunOptions:
         run_timeout_extra_s: see above [s].
         stop_timeout_s: per-signal deadline when stopping a node [s].
         diagnostics_period_s: wall period of the nodes' /diagnostics [s].
-        pin_cpus: give the control loop (ur5_hardware, smfc_controller, which take turns
-            in lockstep) the first CPU and the other nodes the rest (needs 2 CPUs or more).
+        pin_cpus: lockstep (and real time without ``realtime_priority``): give the control
+            loop (ur5_hardware, smfc_controller, which take turns) the first CPU and the
+            other nodes the rest (needs 2 CPUs or more). See :func:`scheduling_plan`.
         realtime_priority: in real-time mode, the SCHED_FIFO priority of the control loop
-            (ur5_hardware, smfc_controller), as ros2_control runs its loop; None: none.
+            (ur5_hardware, smfc_controller), as ros2_control runs its loop, and 10 less for
+            the reference pipeline; None: the normal scheduler.
+        cpu_latency_us: in real-time mode, the CPU wake-up latency [us] requested from the
+            kernel for the run (:class:`~ur5_smfc.launch.cpu_latency.CpuLatencyRequest`; 0:
+            the CPUs poll instead of halting); None: no request.
     """
 
     mode: str = "lockstep"
@@ -144,6 +152,7 @@ class RunOptions:
     diagnostics_period_s: float = 0.5
     pin_cpus: bool = True
     realtime_priority: int | None = 50
+    cpu_latency_us: int | None = 0
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
@@ -158,6 +167,10 @@ class RunOptions:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not low <= value <= high:
                 raise ConfigurationError(name, value, f"a number in [{low}, {high}]")
+        for name, low, high in (("realtime_priority", 1, 99), ("cpu_latency_us", 0, 10**6)):
+            value = getattr(self, name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high):
+                raise ConfigurationError(name, value, f"None or an integer in [{low}, {high}]")
 
 
 def _ros_value(value: Any) -> Any:
@@ -194,7 +207,11 @@ def node_parameters(config: ExperimentConfig, q0: np.ndarray, options: RunOption
             "autostart": False,
             "plant": dict(config.section("plant")),
         },
-        "trajectory_publisher": {"trajectory": dict(config.section("trajectory"))},
+        # Real time: the references run 0.1 s ahead of the arm, so that a stall of the
+        # reference pipeline shorter than that never leaves the controller without one
+        # (lockstep: the node's default, enough since time waits for the controller).
+        "trajectory_publisher": {"trajectory": dict(config.section("trajectory")),
+                                 **({} if lockstep else {"lead_steps": REALTIME_LEAD_STEPS})},
         "ekf_ik": {"ik": dict(config.section("ik"))},
         "smfc_controller": {"controller": controller, "uncertainty": dict(config.section("uncertainty"))},
         "bag_recorder": {"bag_path": str(bag_path)},
@@ -202,8 +219,11 @@ def node_parameters(config: ExperimentConfig, q0: np.ndarray, options: RunOption
     return {node: {k: _ros_value(v) for k, v in p.items() if v != {}} for node, p in params.items()}
 
 
-def _baseline_loop(duration_s: float, dt_s: float) -> subprocess.Popen[str]:
-    """Start a bare Python loop that sleeps to each 1 kHz deadline and counts misses."""
+def _baseline_loop(duration_s: float, dt_s: float, priority: int | None, cpus: set[int] | None) -> subprocess.Popen[str]:
+    """Start a bare Python loop that sleeps to each 1 kHz deadline and counts misses, with
+    the scheduling of the hardware node (SCHED_FIFO ``priority``, ``cpus``), so that it
+    meets the machine as the control loop does: the stalls of the machine, and the stack's
+    own load at the loop's priority, but not the normal-priority load the loop outranks."""
     code = (
         "import time, json, sys\n"
         f"dt={dt_s!r}; n=int({duration_s!r}/dt)\n"
@@ -218,7 +238,16 @@ def _baseline_loop(duration_s: float, dt_s: float) -> subprocess.Popen[str]:
         "print(json.dumps({'periods': n, 'missed_periods': missed, 'missed_fraction': missed/n,"
         " 'wake_delay_p50_us': late[n//2]*1e6, 'wake_delay_p99_us': late[int(n*0.99)]*1e6}))\n"
     )
-    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+        preexec_fn=(lambda: os.sched_setaffinity(0, cpus)) if cpus else None,
+    )
+    if priority is not None:
+        try:
+            os.sched_setscheduler(process.pid, os.SCHED_FIFO, os.sched_param(priority))
+        except OSError:  # refused (no CAP_SYS_NICE): the loop's nodes were refused it too
+            pass
+    return process
 
 
 def _start_time(probe: ReadinessProbe, deadline_s: float, watch: list[NodeProcess]) -> None:
@@ -233,13 +262,39 @@ def _start_time(probe: ReadinessProbe, deadline_s: float, watch: list[NodeProces
         raise RunError(f"/ur5_hardware/start refused: {getattr(result, 'message', 'no answer')}")
 
 
-def _cpu_plan(pin: bool) -> dict[str, set[int]]:
-    """node -> CPUs: the control loop on the first allowed CPU, the rest on the others."""
+REALTIME_LEAD_STEPS = 100
+"""Real time: periods the trajectory publisher runs ahead of the wall clock."""
+
+LOOP_NODES = ("ur5_hardware", "smfc_controller")
+
+
+def scheduling_plan(mode: str, pin_cpus: bool, priority: int | None) -> dict[str, tuple[set[int] | None, int | None]]:
+    """node -> (CPUs or None for any, SCHED_FIFO priority or None for the normal scheduler).
+
+    - lockstep, ``pin_cpus``: the control loop (hardware and controller take turns, so one
+      CPU serves both without a cross-CPU wake-up per message) on the first allowed CPU,
+      the other nodes on the rest; the normal scheduler for all.
+    - real time: the loop at SCHED_FIFO ``priority`` on any CPU, so that each of its two
+      processes wakes on whichever CPU is free (pinned together, each waited for the other's
+      turn); the reference pipeline below the loop but above everything else, so that its
+      references stay ahead of the arm on a busy machine: the EKF IK at ``priority - 10``,
+      the trajectory publisher at ``priority - 20`` (its start-up burst of poses must not
+      hold up the IK); the recorder, which buffers, at the normal scheduler. ``priority``
+      None: the normal scheduler for all, and ``pin_cpus`` as in lockstep.
+    """
     allowed = sorted(os.sched_getaffinity(0))
-    if not pin or len(allowed) < 2:
-        return {}
+    names = [name for _, name in NODES]
+    if mode == "realtime" and priority is not None:
+        plan: dict[str, tuple[set[int] | None, int | None]] = {name: (None, None) for name in names}
+        for name in LOOP_NODES:
+            plan[name] = (None, priority)
+        plan["ekf_ik"] = (None, max(1, priority - 10))
+        plan["trajectory_publisher"] = (None, max(1, priority - 20))
+        return plan
+    if not pin_cpus or len(allowed) < 2:
+        return {name: (None, None) for name in names}
     loop, rest = {allowed[0]}, set(allowed[1:])
-    return {name: (loop if name in ("ur5_hardware", "smfc_controller") else rest) for _, name in NODES}
+    return {name: ((loop if name in LOOP_NODES else rest), None) for name in names}
 
 
 def expected_connections(mode: str) -> dict[str, dict[str, int]]:
@@ -282,8 +337,9 @@ class _HardwareWatch:
             if status.name.endswith(": connections"):
                 node = status.name.split(":")[0]
                 self.connections[node] = {kv.key: int(kv.value) for kv in status.values if kv.value.isdigit()}
-            if status.name == "ur5_hardware: timing":
-                self.timing = {kv.key: kv.value for kv in status.values}
+            if status.name in ("ur5_hardware: timing", "smfc_controller: timing"):
+                prefix = "" if status.name.startswith("ur5_hardware") else "controller_"
+                self.timing.update({prefix + kv.key: kv.value for kv in status.values})
             if status.name == "ur5_hardware: state":
                 self.hardware = {kv.key: kv.value for kv in status.values}
                 if self.hardware.get("finished") == "true":
@@ -308,6 +364,12 @@ def _command_timing(hardware: Mapping[str, str], steps: int) -> dict[str, Any]:
         "latency_p99_us": number("latency_p99_us"),
         "period_p50_us": number("period_p50_us"),
         "period_p99_us": number("period_p99_us"),
+        "overrun_periods": number("overrun_periods"),
+        # the controller's side: state arrival after its nominal instant, state to command
+        "controller_state_delay_p50_us": number("controller_state_delay_p50_us"),
+        "controller_state_delay_p99_us": number("controller_state_delay_p99_us"),
+        "controller_answer_p50_us": number("controller_answer_p50_us"),
+        "controller_answer_p99_us": number("controller_answer_p99_us"),
     }
 
 
@@ -359,23 +421,26 @@ def run_experiment(
         "duration_s": config.duration_s,
         "feasibility": feasibility.summary(),
     }
+    realtime = options.mode == "realtime"
     failure: str | None = None
     failure_error: Ur5SmfcError | None = None
-    baseline: subprocess.Popen[str] | None = None
-    with acquire_domain() as domain:
+    baselines: dict[str, subprocess.Popen[str]] = {}
+    latency = CpuLatencyRequest(options.cpu_latency_us) if realtime and options.cpu_latency_us is not None else None
+    with acquire_domain() as domain, (latency or contextlib.nullcontext()):
         summary["ros_domain_id"] = domain.domain_id
+        if latency is not None:
+            summary["cpu_latency_request"] = {
+                "max_latency_us": latency.max_latency_us, "held": latency.held, "refusal": latency.refusal,
+            }
         try:
-            cpus = _cpu_plan(options.pin_cpus)
+            plan = scheduling_plan(options.mode, options.pin_cpus, options.realtime_priority)
             for executable, name in NODES:
+                cpus, priority = plan[name]
                 processes.append(
                     NodeProcess(
                         executable, domain=domain, log_dir=log_dir, node_name=name,
-                        params_files=[params_file], prefix=options.prefix, cpus=cpus.get(name),
-                        realtime_priority=(
-                            options.realtime_priority
-                            if options.mode == "realtime" and name in ("ur5_hardware", "smfc_controller")
-                            else None
-                        ),
+                        params_files=[params_file], prefix=options.prefix, cpus=cpus,
+                        realtime_priority=priority,
                     ).start()
                 )
             with ReadinessProbe(domain) as probe:
@@ -406,8 +471,13 @@ def run_experiment(
                 )
                 probe.spin_for(options.settle_s)
                 summary["ready_s"] = time.monotonic() - t_ready
-                if options.mode == "realtime":
-                    baseline = _baseline_loop(config.duration_s, config.dt_s)
+                if realtime:
+                    cpus, priority = plan["ur5_hardware"]
+                    baselines["baseline_sleep_loop"] = _baseline_loop(config.duration_s, config.dt_s, None, None)
+                    if priority is not None:
+                        baselines["baseline_sleep_loop_fifo"] = _baseline_loop(
+                            config.duration_s, config.dt_s, priority, cpus
+                        )
                 _start_time(probe, options.ready_timeout_s, processes)
                 t_start = time.monotonic()
                 if on_start is not None:
@@ -460,13 +530,13 @@ def run_experiment(
             }
             summary["executables"] = {p.label: str(p.executable) for p in processes}
             summary["peak_rss_mb"] = {p.label: p.peak_rss_mb for p in processes}
-            if baseline is not None:
+            for key, baseline in baselines.items():
                 try:
                     text, _ = baseline.communicate(timeout=config.duration_s + 30)
-                    summary["baseline_sleep_loop"] = json.loads(text)
+                    summary[key] = json.loads(text)
                 except (subprocess.TimeoutExpired, json.JSONDecodeError) as exc:
                     baseline.kill()
-                    summary["baseline_sleep_loop"] = {"error": str(exc)}
+                    summary[key] = {"error": str(exc)}
     bad_exits = {k: v for k, v in summary["exit_codes"].items() if v not in (0, None)}
     if failure is None and bad_exits:
         failure = f"nodes exited with non-zero status: {bad_exits}"

@@ -33,6 +33,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import time
+
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
@@ -43,6 +45,7 @@ from ur5_smfc.core.control import control_law_from_config, hold_torque
 from ur5_smfc.core.errors import ConfigurationError, InvalidCommandError
 from ur5_smfc.core.experiment import dt_from_config, nominal_model_from_config, robot_from_config
 from ur5_smfc.core.model import Ur5Model
+from ur5_smfc.core.timing import DurationStats
 from ur5_smfc.nodes.conversions import (
     effort_command_message,
     joint_reference_points,
@@ -77,6 +80,7 @@ class SmfcController(Node):
         self.max_reference_age_s = declare(
             self, "max_reference_age_s", 0.02, "real time: older references are stale [s]", 1e-4, 10.0
         )
+        self.max_reference_age_ns = int(round(self.max_reference_age_s * 1e9))
         self.max_state_age_s = declare(self, "max_state_age_s", 0.02, "real time: older states are stale [s]", 1e-4, 10.0)
         self.hold_damping = declare(
             self, "hold_damping_nm_s_rad", 5.0, "damping of the safe hold [N m s/rad]", 0.0, 1000.0
@@ -100,6 +104,11 @@ class SmfcController(Node):
         self.hold_reason = ""  # why the last state was answered with the safe hold ("" while tracking)
         self._last_rejection = ""
         self.newest_reference_ns: int | None = None
+        # state_delay: real time, wall time at the state's arrival minus its stamp (its
+        # nominal instant); answer: from the state's arrival to the command published
+        self.state_delay_stats = DurationStats()
+        self.answer_stats = DurationStats()
+        self._received_at = 0.0
         self.get_logger().info(f"{law} controller ready ({'lockstep' if self.lockstep else 'real time'})")
 
     @property
@@ -120,6 +129,7 @@ class SmfcController(Node):
             self.get_logger().warn(issue)
 
     def _on_state(self, msg: JointState) -> None:
+        self._received_at = time.perf_counter()
         try:
             stamp, q, qd = joint_state_arrays(msg)
         except InvalidCommandError as err:
@@ -134,15 +144,21 @@ class SmfcController(Node):
                 self.counts["waited_for_reference"] += 1
             self._answer_ready(stamp)
             return
-        for old in [k for k in self.references if (stamp - k) * 1e-9 > self.max_reference_age_s]:
-            del self.references[old]  # too old to be used for this or any later state
+        oldest_usable_ns = stamp - self.max_reference_age_ns
+        refs = self.references
+        while refs:  # references come in stamp order: the first ones are the oldest
+            first = next(iter(refs))
+            if first >= oldest_usable_ns:
+                break
+            del refs[first]  # too old to be used for this or any later state
         age_state = (self.get_clock().now().nanoseconds - stamp) * 1e-9
+        self.state_delay_stats.add(age_state)
         if age_state > self.max_state_age_s:
             self._hold(stamp, q, qd, "stale state", f"{age_state * 1e3:.1f} ms old, bound {self.max_state_age_s} s")
             return
         ref = self.references.get(stamp)
         if ref is None:
-            older = [k for k in self.references if k < stamp]
+            older = [k for k in self.references if oldest_usable_ns <= k < stamp]
             if not older:
                 newest = self.newest_reference_ns
                 if newest is not None and newest < stamp:
@@ -177,12 +193,16 @@ class SmfcController(Node):
         if stamp in self.states and stamp in self.references:
             q, qd = self.states.pop(stamp)
             self._command(stamp, q, qd, self.references.pop(stamp))
-            for old in [k for k in self.references if k < stamp]:
-                del self.references[old]
+            refs = self.references
+            while refs and next(iter(refs)) < stamp:  # stamp order: the oldest first
+                del refs[next(iter(refs))]
 
     def _command(self, stamp: int, q: np.ndarray, qd: np.ndarray, ref: tuple[np.ndarray, ...]) -> None:
-        tau, self.law_state = self.law.step(self.law_state, (q, qd), ref, self.dt_s)
+        # The command goes out first, the law's update (the SMFC's adaptation) after it.
+        tau, pending = self.law.torque(self.law_state, (q, qd), ref)
         self.pub.publish(effort_command_message(stamp, tau))
+        self.answer_stats.add(time.perf_counter() - self._received_at)
+        self.law_state = self.law.update(self.law_state, pending, self.dt_s)
         self.counts["commands"] += 1
         if self.hold_reason:
             self.get_logger().info(f"tracking again after holding ({self.hold_reason})")
@@ -193,6 +213,7 @@ class SmfcController(Node):
         """Answer state ``stamp`` with the safe hold: gravity compensation with damping."""
         tau = hold_torque(self.nominal, q, qd, self.hold_damping)
         self.pub.publish(effort_command_message(stamp, tau))
+        self.answer_stats.add(time.perf_counter() - self._received_at)
         self.counts["holds"] += 1
         self.last_issue = f"{reason} ({detail})"
         if reason != self.hold_reason:  # report when holding begins or its cause changes
@@ -205,6 +226,9 @@ class SmfcController(Node):
         values = {"law": self.law_name, "holding": bool(self.hold_reason), "hold_reason": self.hold_reason,
                   **self.counts, "last_issue": self.last_issue,
                   "pending_states": len(self.states), "pending_references": len(self.references)}
+        timing = {f"answer_{k}": v for k, v in self.answer_stats.summary_us().items()}
+        if not self.lockstep:
+            timing.update({f"state_delay_{k}": v for k, v in self.state_delay_stats.summary_us().items()})
         self.pub_diag.publish(
             diagnostic_array(
                 self.get_clock().now().to_msg(),
@@ -213,6 +237,7 @@ class SmfcController(Node):
                         "smfc_controller: law", "smfc_controller", level,
                         f"holding: {self.last_issue}" if self.hold_reason else (self.last_issue or "ok"), values,
                     ),
+                    Status("smfc_controller: timing", "smfc_controller", OK, "statistics in microseconds", timing),
                     connection_status("smfc_controller", [self.pub], [self.sub_state, self.sub_reference]),
                 ],
             )

@@ -22,18 +22,24 @@ Time modes (``use_sim_time``):
   40 x 2 s to act. With the brakes on (no valid command since the start or a reset, or a
   protective stop) nothing moves, so time waits ``lockstep_wait_s`` a period as before: a
   stack whose nodes come up late (the first ``/clock`` missed, say) gets going once they do.
-- **real time** (``use_sim_time: false``): a wall-clock timer of period ``dt_s`` integrates
-  with the newest valid command (zero-order hold), counting commands that answer an older
-  state (late) and periods with no new command (missing), with period and latency
-  statistics on ``/diagnostics``. State k is stamped t0 + k dt (t0: the wall time of the
-  start), its nominal time, so that references and commands can be matched to it.
+- **real time** (``use_sim_time: false``): a wall-clock timer of period ``dt_s`` publishes
+  state k at t0 + k dt (t0: the wall time of the start), stamped with that nominal time so
+  that references and commands can be matched to it. The answer to state k, if it comes
+  before the next tick, is integrated over period k at once, and the tick only publishes
+  the result (the whole period is the controller's); otherwise the tick integrates period
+  k with the newest valid command (zero-order hold): a command that answers an older
+  state (late) or the last one held (missing). A tick more than a period late integrates
+  the periods it missed too (overrun, counted missing). Period, latency and plant-step
+  statistics go to ``/diagnostics``.
 
 Safety, as on the real controller: a command with NaN/inf, the wrong length or unknown
 joint names is rejected (counted, never applied); torques are clipped to the limits (150,
 150, 150, 28, 28, 28 N m); with no valid command for ``command_timeout_s`` (0.04 s as the
 UR driver's robot_receive_timeout, measured in the node's time: simulated time in
 lockstep, wall time in real time), on ``~/stop``, or with a joint faster than its speed
-limit, the arm goes to a protective stop: brakes on (zero velocity, position held, zero
+limit, the arm goes to a protective stop (in real time the watchdog counts the periods the
+hardware served: those a late tick of its own integrates after the fact do not count, since
+no state was published for the controller to answer): brakes on (zero velocity, position held, zero
 applied torque), left only through ``~/reset``. After a reset, and before the first
 command, the brakes stay on until a valid command arrives (a command from before the stop
 is never replayed). Joint position limits are hard stops (the joint is clipped to the
@@ -151,8 +157,11 @@ class Ur5Hardware(Node):
         self.current_stamp_ns = -1
         self.stop_stamp_ns = -1  # stamp of the step in which the last protective stop began
         self.pending: tuple[int, np.ndarray] | None = None
+        # real time: the answer to the current state came and was integrated already; the
+        # next tick publishes the result
+        self.advanced = False
         self.counts = {
-            "steps": 0, "commands": 0, "rejected_commands": 0, "stale_commands": 0, "late_commands": 0,
+            "steps": 0, "commands": 0, "rejected_commands": 0, "stale_commands": 0, "duplicate_commands": 0, "answered_in_time": 0, "late_commands": 0,
             "missing_commands": 0, "held_steps": 0, "braked_steps": 0, "saturated_steps": 0, "position_limit_hits": 0,
             "position_limit_events": 0, "protective_stops": 0, "overrun_periods": 0,
         }
@@ -160,6 +169,9 @@ class Ur5Hardware(Node):
         self.period_stats = DurationStats()
         self.latency_stats = DurationStats()
         self.step_stats = DurationStats()
+        # real time: tick wake-up after the nominal instant t0 + k dt; tick to state published
+        self.wake_stats = DurationStats()
+        self.tick_stats = DurationStats()
         self._published_at = 0.0
         self._last_tick = 0.0
         self._rt_timer = None
@@ -206,13 +218,17 @@ class Ur5Hardware(Node):
 
     def _start(self) -> None:
         self.running = True
-        self.t0_ns = 0 if self.lockstep else self.get_clock().now().nanoseconds
         if self.lockstep:
+            self.t0_ns = 0
             self._publish_state()
         else:
+            # The timer first, then t0: its ticks fall at t0 + k dt (to within the few
+            # microseconds between the two calls), so a tick counts as overrun only when it
+            # is a whole period late, the criterion of the bare sleep-loop baseline.
+            self._rt_timer = wall_timer(self, self.dt_s, self._realtime_tick)
+            self.t0_ns = self.get_clock().now().nanoseconds
             self._last_tick = time.perf_counter()
             self._publish_state()
-            self._rt_timer = wall_timer(self, self.dt_s, self._realtime_tick)
 
     # -- state out -----------------------------------------------------------------------
     def _stamp_ns(self) -> int:
@@ -225,6 +241,7 @@ class Ur5Hardware(Node):
         stamp_ns = self._stamp_ns()
         self.current_stamp_ns = stamp_ns
         self.pub_state.publish(joint_state_message(stamp_ns, self.state.q, self.state.qd, self.applied))
+        self._published_at = time.perf_counter()  # the command latency counts from here
         if self.pub_clock is not None and self.k % self.clock_every == 0:
             self.pub_clock.publish(Clock(clock=ns_to_stamp(stamp_ns)))
         if self.publish_tcp:
@@ -236,7 +253,6 @@ class Ur5Hardware(Node):
                 self._tcp_poses.append(pose)
                 if len(self._tcp_stamps) >= self.tcp_batch:
                     self._flush_tcp()
-        self._published_at = time.perf_counter()
 
     # -- commands in -----------------------------------------------------------------------
     def _reject(self, stamp_ns: int, reason: str) -> None:
@@ -278,24 +294,38 @@ class Ur5Hardware(Node):
         if stamp_ns != current:
             if stamp_ns < current:
                 self.counts["stale_commands"] += 1
-                if not self.lockstep:
-                    self.pending = (stamp_ns, tau)  # late, but newer than nothing: ZOH uses it
+                newer = self.pending is None or stamp_ns > self.pending[0]
+                if not self.lockstep and not self.advanced and newer:
+                    self.pending = (stamp_ns, tau)  # late, but newer than the held command
+            return
+        if self.advanced:
+            self.counts["duplicate_commands"] += 1  # this state was answered already
             return
         self.latency_stats.add(time.perf_counter() - self._published_at)
-        self.pending = (stamp_ns, tau)
         if self.lockstep:
+            self.pending = (stamp_ns, tau)
             self._end_catchup("an answer to the current state arrived: lockstep resumes")
             self._lockstep_advance()
+        else:
+            # On time: integrate now, publish at the next tick (the state of its instant).
+            # The tick then only publishes, which leaves the controller the whole period.
+            self.pending = None
+            self._integrate(tau)
+            self.advanced = True
 
     # -- stepping --------------------------------------------------------------------------
-    def _integrate(self, tau: np.ndarray | None) -> None:
+    def _integrate(self, tau: np.ndarray | None, served: bool = True) -> None:
         """One period with ``tau`` (None: hold the last valid command), watchdog and limits.
 
-        Brakes (position held, zero velocity, zero applied torque) in a protective stop and
-        while there is no valid command to hold (before the first one, after a reset)."""
+        ``served``: False for a period a late real-time tick integrates after the fact
+        (overrun): the hardware itself was not running then, so the controller had no state
+        to answer, and the watchdog does not count it against the controller. Brakes
+        (position held, zero velocity, zero applied torque) in a protective stop and while
+        there is no valid command to hold (before the first one, after a reset)."""
         if tau is None:
             self.counts["held_steps"] += 1
-            self.time_without_command_s += self.dt_s
+            if served:
+                self.time_without_command_s += self.dt_s
             tau = self.last_valid_command
         else:
             self.last_valid_command = tau
@@ -430,20 +460,27 @@ class Ur5Hardware(Node):
         now = time.perf_counter()
         self.period_stats.add(now - self._last_tick)
         self._last_tick = now
-        target = (self.get_clock().now().nanoseconds - self.t0_ns) // self.dt_ns
-        pending, self.pending = self.pending, None
-        if pending is None:
-            self.counts["missing_commands"] += 1
-            self._integrate(None)
+        now_ns = self.get_clock().now().nanoseconds
+        self.wake_stats.add((now_ns - self.current_stamp_ns - self.dt_ns) * 1e-9)  # this tick's instant: one period on
+        target = (now_ns - self.t0_ns) // self.dt_ns
+        if self.advanced:
+            self.advanced = False  # the answer came in time: its period is integrated
+            self.pending = None
+            self.counts["answered_in_time"] += 1
         else:
-            if pending[0] != self.current_stamp_ns:
+            pending, self.pending = self.pending, None
+            if pending is None:
+                self.counts["missing_commands"] += 1
+                self._integrate(None)
+            else:  # the newest command answers an older state: late, but newer than nothing
                 self.counts["late_commands"] += 1
-            self._integrate(pending[1])
+                self._integrate(pending[1])
         while self.k < target and not (self.max_steps and self.k >= self.max_steps):
             self.counts["missing_commands"] += 1
             self.counts["overrun_periods"] += 1
-            self._integrate(None)
+            self._integrate(None, served=False)
         self._after_step()
+        self.tick_stats.add(self._published_at - now)
 
     # -- services --------------------------------------------------------------------------
     def _srv_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
@@ -482,6 +519,9 @@ class Ur5Hardware(Node):
         timing = {**{f"period_{k}": v for k, v in self.period_stats.summary_us().items()}}
         timing.update({f"latency_{k}": v for k, v in self.latency_stats.summary_us().items()})
         timing.update({f"plant_step_{k}": v for k, v in self.step_stats.summary_us().items()})
+        if not self.lockstep:
+            timing.update({f"wake_delay_{k}": v for k, v in self.wake_stats.summary_us().items()})
+            timing.update({f"tick_to_publish_{k}": v for k, v in self.tick_stats.summary_us().items()})
         msg = diagnostic_array(
             self.get_clock().now().to_msg(),
             [

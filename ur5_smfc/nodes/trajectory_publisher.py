@@ -10,9 +10,10 @@ default: the paper's trajectory 2 with radius 0.1 m), ``lead_steps``, ``frame_id
   ``cartesian_reference``): batching divides the per-message cost of the 1 kHz stream. Staying a bounded number of steps ahead keeps the IK
   node busy while the controller and the arm exchange the current step, without flooding.
 - real time: time starts with the arm's: the first ``joint_states`` message gives t0 (its
-  stamp, the arm's step 0); then a wall timer of period ``dt_s`` publishes, in order, every
-  pose whose stamp t0 + j dt is at most ``lead_steps`` periods ahead of the wall clock, so
-  the IK node has every reference ready, stamped as the arm's state of the same step.
+  stamp, the arm's step 0); then a wall timer of period ``batch_size`` x ``dt_s`` publishes,
+  in order, every pose whose stamp t0 + j dt is at most ``lead_steps`` periods ahead of the
+  wall clock, so the IK node has every reference ready, stamped as the arm's state of the
+  same step.
 
 After the last pose (t = duration) nothing more is published.
 """
@@ -101,7 +102,7 @@ class TrajectoryPublisher(Node):
                 self.get_clock().now().to_msg(),
                 [
                     Status("trajectory_publisher: reference", "trajectory_publisher", OK, "ok", values),
-                    connection_status("trajectory_publisher", [self.pub], [self._input]),
+                    connection_status("trajectory_publisher", [self.pub], [self._input] if self._input else []),
                 ],
             )
         )
@@ -117,7 +118,7 @@ class TrajectoryPublisher(Node):
                 return
             ks = range(self.next_step, self.next_step + count)
             stamps = [t0_ns + k * self.dt_ns for k in ks]
-            poses = [self.trajectory.pose(step_time_s(k, self.dt_s)) for k in ks]
+            poses = self.trajectory.sample_many([step_time_s(k, self.dt_s) for k in ks]).poses
             if self.batch == 1:
                 self.pub.publish(pose_message(stamps[0], poses[0], self.frame_id))
             else:
@@ -129,8 +130,13 @@ class TrajectoryPublisher(Node):
 
     def _on_first_state(self, msg: JointState) -> None:
         if self._timer is None:
+            # One state gives t0; 1,000 more a second would only cost CPU.
+            self.destroy_subscription(self._input)
+            self._input = None
             self.t0_ns = stamp_to_ns(msg.header.stamp)
-            self._timer = wall_timer(self, self.dt_s, self._tick)
+            # A batch is due every batch_size periods: waking more often only costs CPU,
+            # which the 1 kHz loop needs (lead_steps >= batch_size keeps the IK supplied).
+            self._timer = wall_timer(self, self.dt_s * self.batch, self._tick)
             self._tick()
 
     def _tick(self) -> None:
