@@ -17,8 +17,9 @@ Sections:
   lockstep  the default experiment through the five node processes in lockstep: real-time
             factor, wall time, state-to-command latency p50/p99, peak RSS per node, next to
             a bare two-process rclpy ping-pong measured before and after (round trips/s).
-  realtime  the default experiment in real time: late/missing fraction, latency and period
-            p50/p99, and the bare 1 kHz sleep loop measured alongside.
+  realtime  config/experiments/realtime.yaml in real time: late/missing fraction, latency
+            and period p50/p99, next to two 1 kHz sleep loops measured alongside (a bare
+            one, and one scheduled as the hardware node) and their ratios.
   (``ur5_smfc.analysis.loop_benchmark``; each ROS section in a ROS domain of its own.)
 """
 
@@ -32,8 +33,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from ur5_smfc.analysis.ik_benchmark import run_ik_benchmark
 from ur5_smfc.analysis.loop_benchmark import lockstep_figures, loop_figures, realtime_figures
+
+ROOT = Path(__file__).resolve().parents[1]
 
 DEFAULT_RECORDED = Path(__file__).resolve().parents[2] / "shared" / "data" / "ur5_recorded"
 
@@ -77,8 +82,10 @@ def lockstep_section(args: argparse.Namespace) -> dict[str, Any]:
 
 @section("realtime")
 def realtime_section(args: argparse.Namespace) -> dict[str, Any]:
-    """The five node processes in real time, next to a bare 1 kHz sleep loop."""
-    return realtime_figures(run_dir=args.run_dir)
+    """The five node processes in real time (config/experiments/realtime.yaml), next to the
+    two 1 kHz sleep loops run alongside."""
+    raw = yaml.safe_load((ROOT / "config" / "experiments" / "realtime.yaml").read_text())
+    return realtime_figures(raw, run_dir=args.run_dir)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -35,8 +35,26 @@ def _print_results(summary: dict) -> None:
     print("  peak RSS [MB]         " + ", ".join(f"{k} {v:.0f}" for k, v in rss.items() if v is not None))
     if summary["mode"] == "realtime":
         hw = summary.get("hardware_final", {})
-        print(f"  late / missing cmds   {hw.get('late_commands')} / {hw.get('missing_commands')}")
-        print(f"  baseline sleep loop   {summary.get('baseline_sleep_loop')}")
+        print(f"  late / missing cmds   {hw.get('late_commands')} / {hw.get('missing_commands')}"
+              f" (of which the hardware's own late ticks {hw.get('overrun_periods')});"
+              f" protective stops {hw.get('protective_stops')}")
+        timing = summary.get("command_timing") or {}
+        print(
+            f"  late or missing       {100 * timing.get('late_or_missing_fraction', float('nan')):.1f} % of the periods; "
+            f"command latency p50 {timing.get('latency_p50_us', float('nan')):.0f} us, "
+            f"p99 {timing.get('latency_p99_us', float('nan')):.0f} us"
+        )
+        for key, label in (("baseline_sleep_loop", "bare sleep loop"), ("baseline_sleep_loop_fifo", "FIFO sleep loop")):
+            base = summary.get(key)
+            if base and "missed_fraction" in base:
+                ratio = timing.get("ratio_to_baseline" if key == "baseline_sleep_loop" else "ratio_to_fifo_baseline")
+                print(
+                    f"  {label:<21} {100 * base['missed_fraction']:.1f} % missed periods "
+                    f"(wake delay p50 {base['wake_delay_p50_us']:.0f} us, p99 {base['wake_delay_p99_us']:.0f} us); "
+                    f"stack / loop = {ratio if ratio is None else round(ratio, 2)}"
+                )
+            elif base:
+                print(f"  {label:<21} {base}")
     print(f"  bag                   {summary['bag']}")
 
 

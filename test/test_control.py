@@ -210,6 +210,27 @@ def test_step_is_pure() -> None:
         st1.psi[0, 0] = 1.0  # read-only
 
 
+@pytest.mark.parametrize("law_factory", [_smfc, lambda: SmcLaw(NOMINAL), lambda: PdLaw(NOMINAL)])
+def test_step_is_torque_then_update_bit_for_bit(law_factory) -> None:
+    """The controller node sends ``torque`` before it runs ``update``; ``simulate`` calls
+    ``step``: over a random run (fixed seed) both give identical torques and states."""
+    law = law_factory()
+    rng = np.random.default_rng(7)
+    st_step = st_split = law.initial_state()
+    for _ in range(200):
+        q = Q0 + rng.normal(0.0, 1e-2, 6)
+        meas = (q, rng.normal(0.0, 0.1, 6))
+        ref = (q + rng.normal(0.0, 1e-3, 6), rng.normal(0.0, 0.1, 6), rng.normal(0.0, 1.0, 6))
+        tau_step, st_step = law.step(st_step, meas, ref, DT)
+        tau_split, pending = law.torque(st_split, meas, ref)
+        st_split = law.update(st_split, pending, DT)
+        np.testing.assert_array_equal(tau_step, tau_split)
+        for a, b in zip(st_step, st_split):
+            np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="dt_s"):
+        law.update(st_split, pending, 0.0)
+
+
 # --------------------------------------------------------------------------------------------
 # adaptation (eq. 44)
 
@@ -376,6 +397,15 @@ def test_bad_inputs_raise(law_factory) -> None:
             law.step(st, meas, ref, dt)
     with pytest.raises(ValueError, match="state"):
         law.step(("not", "a state"), good_m, good_r, DT)
+    # the message names the faulty vector
+    for meas, ref, name in (
+        ((Q0, np.full(6, np.nan)), good_r, "qd must be finite"),
+        (good_m, (Q0, np.zeros(6), np.full(6, np.inf)), "qdd_d must be finite"),
+        (good_m, (Q0.reshape(2, 3), np.zeros(6), np.zeros(6)), r"q_d must have shape \(6,\)"),
+        ((Q0[:5], np.zeros(6)), good_r, r"q must have shape \(6,\)"),
+    ):
+        with pytest.raises(ValueError, match=name):
+            law.torque(st, meas, ref)
 
 
 def test_smfc_rejects_a_state_of_the_wrong_size_and_bad_models() -> None:

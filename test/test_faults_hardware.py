@@ -16,6 +16,8 @@ and positions, velocities and efforts stay finite, whatever was sent.
 from __future__ import annotations
 
 import math
+import os
+import signal
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -507,3 +509,28 @@ class TestRealtime:
         # 40 periods held in node time, plus the periods the last command was late for
         assert 40 * DT_NS <= stop_stamp - last_valid <= 60 * DT_NS
         assert t_event_s - t_last_s < 0.5
+
+    def test_realtime_a_stall_of_the_hardware_itself_does_not_trip_the_watchdog(self, realtime_hw: Harness) -> None:
+        """SIGSTOP the hardware for 0.15 s while the controller (the test) keeps answering:
+        the late tick integrates the missed periods with the command held (overrun), but
+        the controller had no state to answer then, so the watchdog does not count them."""
+        hw = realtime_hw
+        hw.fresh_start()
+        hw.steps(50, hold)
+        before = hw.wait_status(lambda s: s["protective_stop"] == "false", "a report before the stall")
+        os.kill(hw.process.pid, signal.SIGSTOP)
+        try:
+            time.sleep(0.15)
+        finally:
+            os.kill(hw.process.pid, signal.SIGCONT)
+        got = hw.steps(200, hold)
+        assert_safe(got)
+        last = got[-1].stamp_ns
+        status = hw.wait_status(lambda s: int(s["stamp_ns"]) >= last, "a report after the stall")
+        overrun = int(status["overrun_periods"]) - int(before["overrun_periods"])
+        jumps = np.diff([s.stamp_ns for s in hw.states[-400:]]) // DT_NS
+        print(f"\nhardware stalled 150 ms: {overrun} overrun periods, largest stamp jump {int(jumps.max())} periods, "
+              f"protective stop: {status['protective_stop']}")
+        assert overrun >= 100 and jumps.max() >= 100
+        assert status["protective_stop"] == "false", status["last_event"]
+

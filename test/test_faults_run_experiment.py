@@ -219,3 +219,13 @@ def test_out_of_range_run_options_are_refused_naming_the_option() -> None:
     for name, value in (("diagnostics_period_s", 0.0), ("stop_timeout_s", -1.0), ("ready_timeout_s", float("nan"))):
         with pytest.raises(ConfigurationError, match=f"{name}=.* is invalid: expected a number in"):
             RunOptions(**{name: value})
+
+
+def test_bad_scheduling_options_are_refused_naming_the_option() -> None:
+    from ur5_smfc.core.errors import ConfigurationError
+
+    for name, value in (("realtime_priority", 0), ("realtime_priority", 100), ("realtime_priority", 50.0),
+                        ("cpu_latency_us", -1), ("cpu_latency_us", True)):
+        with pytest.raises(ConfigurationError, match=f"{name}=.* is invalid: expected None or an integer in"):
+            RunOptions(**{name: value})
+    assert RunOptions(realtime_priority=None, cpu_latency_us=None).realtime_priority is None

@@ -89,6 +89,19 @@ def test_realtime_run_reports_timing_next_to_a_baseline(tmp_path: Path) -> None:
     baseline = summary["baseline_sleep_loop"]
     assert baseline["periods"] == 500 and 0.0 <= baseline["missed_fraction"] <= 1.0
     assert summary["metrics"]["steps"]["samples"] > 0  # steps without a command are not joined
+    assert timing["controller_answer_p50_us"] > 0 and timing["controller_state_delay_p50_us"] > 0
+    assert timing["ratio_to_baseline"] is not None
+    # every period is accounted for once: answered in time, late, or missing (held)
+    hw = {k: int(v) for k, v in summary["hardware_final"].items() if v.lstrip("-").isdigit()}
+    accounted = hw["answered_in_time"] + hw["late_commands"] + hw["missing_commands"]
+    assert hw["steps"] - 1 <= accounted <= hw["steps"], hw
+    assert hw["overrun_periods"] <= hw["missing_commands"]
+    # the loop's scheduling, and the second baseline scheduled as the hardware
+    if summary["scheduling"]["ur5_hardware"]["sched_fifo_priority"] is not None:
+        fifo = summary["baseline_sleep_loop_fifo"]
+        assert fifo["periods"] == 500 and 0.0 <= fifo["missed_fraction"] <= 1.0
+        assert timing["ratio_to_fifo_baseline"] is not None
+    assert summary["cpu_latency_request"]["max_latency_us"] == 0
 
 
 def test_printed_trajectory_2_is_refused_before_anything_starts(tmp_path: Path) -> None:

@@ -382,15 +382,19 @@ def realtime_figures(
     progress: Callable[[float, float, str], None] | None = None,
 ) -> dict[str, Any]:
     """The experiment (default: :data:`DEFAULT_EXPERIMENT`) in real time: late and missing
-    commands, latency and period percentiles, and the bare 1 kHz sleep loop that
-    ``run_experiment`` runs alongside as the baseline."""
+    commands, latency and period percentiles, and the two 1 kHz sleep loops that
+    ``run_experiment`` runs alongside as baselines (bare, and scheduled as the hardware)."""
     summary = _run(raw, "realtime", run_dir, progress)
     out = _run_figures(summary)
     timing = out["command_timing"]
     out["late_or_missing_fraction"] = timing.get("late_or_missing_fraction")
     out["period_p50_us"] = timing.get("period_p50_us")
     out["period_p99_us"] = timing.get("period_p99_us")
+    out["ratio_to_baseline"] = timing.get("ratio_to_baseline")
+    out["ratio_to_fifo_baseline"] = timing.get("ratio_to_fifo_baseline")
     out["baseline_sleep_loop"] = summary.get("baseline_sleep_loop")
+    out["baseline_sleep_loop_fifo"] = summary.get("baseline_sleep_loop_fifo")
+    out["cpu_latency_request"] = summary.get("cpu_latency_request")
     out["hardware_final"] = summary.get("hardware_final")
     out["machine"] = machine_figures()
     return _json_ready(out)

@@ -373,6 +373,22 @@ def _command_timing(hardware: Mapping[str, str], steps: int) -> dict[str, Any]:
     }
 
 
+def _baseline_ratios(summary: Mapping[str, Any]) -> dict[str, float | None]:
+    """The late-or-missing fraction over each baseline's missed fraction (None without one;
+    inf when the baseline missed nothing and the stack did)."""
+    stack = summary["command_timing"].get("late_or_missing_fraction")
+    out: dict[str, float | None] = {}
+    for key, name in (("baseline_sleep_loop", "ratio_to_baseline"), ("baseline_sleep_loop_fifo", "ratio_to_fifo_baseline")):
+        missed = (summary.get(key) or {}).get("missed_fraction")
+        if stack is None or missed is None or math.isnan(stack):
+            out[name] = None
+        elif missed > 0:
+            out[name] = stack / missed
+        else:
+            out[name] = 0.0 if stack == 0 else math.inf
+    return out
+
+
 def run_experiment(
     config: ExperimentConfig,
     out_dir: str | Path,
@@ -537,6 +553,8 @@ def run_experiment(
                 except (subprocess.TimeoutExpired, json.JSONDecodeError) as exc:
                     baseline.kill()
                     summary[key] = {"error": str(exc)}
+            if baselines and "command_timing" in summary:
+                summary["command_timing"].update(_baseline_ratios(summary))
     bad_exits = {k: v for k, v in summary["exit_codes"].items() if v not in (0, None)}
     if failure is None and bad_exits:
         failure = f"nodes exited with non-zero status: {bad_exits}"
