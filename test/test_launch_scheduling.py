@@ -23,8 +23,9 @@ def test_realtime_plan_puts_the_loop_first_and_the_reference_pipeline_below_it()
         assert plan[name] == (None, 50)  # SCHED_FIFO on whichever CPU is free
     assert plan["ekf_ik"] == (None, 40)
     assert plan["trajectory_publisher"] == (None, 30)
-    assert plan["bag_recorder"] == (None, None)  # buffers: the normal scheduler
-    assert scheduling_plan("realtime", pin_cpus=False, priority=5)["trajectory_publisher"] == (None, 1)
+    assert plan["bag_recorder"] == (None, 20)  # lowest: it buffers, but must not starve
+    low = scheduling_plan("realtime", pin_cpus=False, priority=5)
+    assert low["trajectory_publisher"] == (None, 1) and low["bag_recorder"] == (None, 1)
 
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two CPUs")

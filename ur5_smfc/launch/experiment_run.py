@@ -207,7 +207,7 @@ def node_parameters(config: ExperimentConfig, q0: np.ndarray, options: RunOption
             "autostart": False,
             "plant": dict(config.section("plant")),
         },
-        # Real time: the references run 0.1 s ahead of the arm, so that a stall of the
+        # Real time: the references run 0.25 s ahead of the arm, so that a stall of the
         # reference pipeline shorter than that never leaves the controller without one
         # (lockstep: the node's default, enough since time waits for the controller).
         "trajectory_publisher": {"trajectory": dict(config.section("trajectory")),
@@ -262,7 +262,7 @@ def _start_time(probe: ReadinessProbe, deadline_s: float, watch: list[NodeProces
         raise RunError(f"/ur5_hardware/start refused: {getattr(result, 'message', 'no answer')}")
 
 
-REALTIME_LEAD_STEPS = 100
+REALTIME_LEAD_STEPS = 250
 """Real time: periods the trajectory publisher runs ahead of the wall clock."""
 
 LOOP_NODES = ("ur5_hardware", "smfc_controller")
@@ -278,9 +278,10 @@ def scheduling_plan(mode: str, pin_cpus: bool, priority: int | None) -> dict[str
       processes wakes on whichever CPU is free (pinned together, each waited for the other's
       turn); the reference pipeline below the loop but above everything else, so that its
       references stay ahead of the arm on a busy machine: the EKF IK at ``priority - 10``,
-      the trajectory publisher at ``priority - 20`` (its start-up burst of poses must not
-      hold up the IK); the recorder, which buffers, at the normal scheduler. ``priority``
-      None: the normal scheduler for all, and ``pin_cpus`` as in lockstep.
+      the trajectory publisher at ``priority - 20``; the recorder at ``priority - 30``:
+      it buffers, but the reliable writers it reads from keep every sample until it
+      acknowledges it, so it must not starve behind the loop. ``priority`` None: the
+      normal scheduler for all, and ``pin_cpus`` as in lockstep.
     """
     allowed = sorted(os.sched_getaffinity(0))
     names = [name for _, name in NODES]
@@ -290,6 +291,7 @@ def scheduling_plan(mode: str, pin_cpus: bool, priority: int | None) -> dict[str
             plan[name] = (None, priority)
         plan["ekf_ik"] = (None, max(1, priority - 10))
         plan["trajectory_publisher"] = (None, max(1, priority - 20))
+        plan["bag_recorder"] = (None, max(1, priority - 30))
         return plan
     if not pin_cpus or len(allowed) < 2:
         return {name: (None, None) for name in names}

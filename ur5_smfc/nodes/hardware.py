@@ -23,8 +23,10 @@ Time modes (``use_sim_time``):
   protective stop) nothing moves, so time waits ``lockstep_wait_s`` a period as before: a
   stack whose nodes come up late (the first ``/clock`` missed, say) gets going once they do.
 - **real time** (``use_sim_time: false``): a wall-clock timer of period ``dt_s`` publishes
-  state k at t0 + k dt (t0: the wall time of the start), stamped with that nominal time so
-  that references and commands can be matched to it. The answer to state k, if it comes
+  state k at t0 + k dt, stamped with that nominal time so that references and commands can
+  be matched to it. t0 is ``realtime_start_lead_s`` (0.2 s) after the start: state 0, the
+  arm at rest with the brakes on, is known exactly and goes out at the start, so that the
+  reference pipeline is ahead before the first period. The answer to state k, if it comes
   before the next tick, is integrated over period k at once, and the tick only publishes
   the result (the whole period is the controller's); otherwise the tick integrates period
   k with the newest valid command (zero-order hold): a command that answers an older
@@ -110,6 +112,10 @@ class Ur5Hardware(Node):
         self.autostart = declare(
             self, "autostart", True, "start time once a controller is connected, without waiting for ~/start"
         )
+        self.start_lead_s = declare(
+            self, "realtime_start_lead_s", 0.2,
+            "real time: state 0 goes out this long before the periods begin (0: at once) [s]", 0.0, 10.0,
+        )
         self.publish_tcp = declare(self, "publish_tcp_pose", True, "publish the FK of the measured joints")
         self.tcp_batch = declare(
             self, "tcp_batch_size", 10,
@@ -144,7 +150,8 @@ class Ur5Hardware(Node):
         wall_timer(self, diag_period, self._periodic_diagnostics)
 
         self.k = 0
-        self.t0_ns = 0
+        self.t0_ns = 0  # time of step 0 for the stamps (real time: the system clock)
+        self.t0_steady_ns = 0  # real time: the same instant on the steady clock, for the schedule
         self.running = False
         self.done = False
         self.protective_stop = ""
@@ -221,14 +228,21 @@ class Ur5Hardware(Node):
         if self.lockstep:
             self.t0_ns = 0
             self._publish_state()
-        else:
-            # The timer first, then t0: its ticks fall at t0 + k dt (to within the few
-            # microseconds between the two calls), so a tick counts as overrun only when it
-            # is a whole period late, the criterion of the bare sleep-loop baseline.
-            self._rt_timer = wall_timer(self, self.dt_s, self._realtime_tick)
-            self.t0_ns = self.get_clock().now().nanoseconds
-            self._last_tick = time.perf_counter()
-            self._publish_state()
+            return
+        # State 0 (the arm at rest, brakes on: known exactly ahead of time) goes out now,
+        # stamped with its instant t0, realtime_start_lead_s from now, when the periods
+        # begin: the reference pipeline fills its lead before the first period instead of
+        # racing it. The schedule runs on the steady clock, as the timer does (the stamps'
+        # system clock may be slewed against it by a time service), with its origin taken
+        # just before the timer is created: the ticks fall at t0 + k dt plus microseconds,
+        # so a tick counts as overrun only when it is a whole period late, the criterion of
+        # the sleep-loop baselines. The ticks of the start lead do nothing.
+        lead_ns = int(round(self.start_lead_s / self.dt_s)) * self.dt_ns
+        self.t0_steady_ns = time.monotonic_ns() + lead_ns
+        self.t0_ns = self.get_clock().now().nanoseconds + lead_ns
+        self._rt_timer = wall_timer(self, self.dt_s, self._realtime_tick)
+        self._last_tick = time.perf_counter()
+        self._publish_state()
 
     # -- state out -----------------------------------------------------------------------
     def _stamp_ns(self) -> int:
@@ -457,12 +471,15 @@ class Ur5Hardware(Node):
             if self._rt_timer is not None:
                 self._rt_timer.cancel()
             return
+        since_t0_ns = time.monotonic_ns() - self.t0_steady_ns  # on the steady clock
+        if since_t0_ns < self.dt_ns // 2:
+            return  # the start lead: period 0 has not begun yet
         now = time.perf_counter()
         self.period_stats.add(now - self._last_tick)
         self._last_tick = now
-        now_ns = self.get_clock().now().nanoseconds
-        self.wake_stats.add((now_ns - self.current_stamp_ns - self.dt_ns) * 1e-9)  # this tick's instant: one period on
-        target = (now_ns - self.t0_ns) // self.dt_ns
+        published = (self.current_stamp_ns - self.t0_ns) // self.dt_ns  # the step published last
+        self.wake_stats.add((since_t0_ns - (published + 1) * self.dt_ns) * 1e-9)  # this tick is due one period on
+        target = since_t0_ns // self.dt_ns
         if self.advanced:
             self.advanced = False  # the answer came in time: its period is integrated
             self.pending = None
