@@ -53,8 +53,10 @@ once with ``autostart``).
 
 from __future__ import annotations
 
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -95,6 +97,10 @@ class Ur5Hardware(Node):
     def __init__(self) -> None:
         """Declare parameters, build the plant, create publishers, subscriptions, services."""
         super().__init__("ur5_hardware", **NODE_OPTIONS)
+        # Real time: the period thread and the executor's callbacks take turns under this lock.
+        self._lock = threading.RLock()
+        self._tick_thread: threading.Thread | None = None
+        self._ticks_stop = threading.Event()
         self.lockstep = bool(declare(self, "use_sim_time", False, "lockstep (true) or real time (false)"))
         self.dt_s = dt_from_config(declare(self, "dt_s", 0.001, "control period [s]", 1e-4, 0.01))
         self.dt_ns = int(round(self.dt_s * 1e9))
@@ -140,14 +146,14 @@ class Ur5Hardware(Node):
         self._tcp_poses: list[np.ndarray] = []
         self.pub_clock = self.create_publisher(Clock, "/clock", LOCKSTEP_QOS) if self.lockstep else None
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self.sub_effort = self.create_subscription(JointState, "effort_command", self._on_effort_command, qos)
+        self.sub_effort = self.create_subscription(JointState, "effort_command", self._locked(self._on_effort_command), qos)
         self.sub_forward = self.create_subscription(
-            Float64MultiArray, "forward_effort_controller/commands", self._on_forward_command, qos
+            Float64MultiArray, "forward_effort_controller/commands", self._locked(self._on_forward_command), qos
         )
-        self.create_service(Trigger, "~/start", self._srv_start)
-        self.create_service(Trigger, "~/stop", self._srv_stop)
-        self.create_service(Trigger, "~/reset", self._srv_reset)
-        wall_timer(self, diag_period, self._periodic_diagnostics)
+        self.create_service(Trigger, "~/start", self._locked(self._srv_start))
+        self.create_service(Trigger, "~/stop", self._locked(self._srv_stop))
+        self.create_service(Trigger, "~/reset", self._locked(self._srv_reset))
+        wall_timer(self, diag_period, self._locked(self._periodic_diagnostics))
 
         self.k = 0
         self.t0_ns = 0  # time of step 0 for the stamps (real time: the system clock)
@@ -181,12 +187,11 @@ class Ur5Hardware(Node):
         self.tick_stats = DurationStats()
         self._published_at = 0.0
         self._last_tick = 0.0
-        self._rt_timer = None
         self._catchup_timer = None  # lockstep: running on in real time after a missing command
         self._catchup_origin = (0.0, 0)  # (wall time [s], step) where running on began
-        self._autostart_timer = wall_timer(self, 0.2, self._autostart_once) if self.autostart else None
+        self._autostart_timer = wall_timer(self, 0.2, self._locked(self._autostart_once)) if self.autostart else None
         if self.lockstep:
-            wall_timer(self, min(0.05, self.lockstep_wait_s / 4), self._check_lockstep_wait)
+            wall_timer(self, min(0.05, self.lockstep_wait_s / 4), self._locked(self._check_lockstep_wait))
         self.get_logger().info(
             f"{'lockstep' if self.lockstep else 'real-time'} hardware ready: dt {self.dt_s} s, "
             f"robot {self.model.params.name}, friction {self.plant.params.friction.model}"
@@ -198,8 +203,20 @@ class Ur5Hardware(Node):
         """Never ends by itself: after ``max_steps`` time stops and the node keeps serving."""
         return False
 
+    def _locked(self, callback: Callable[..., Any]) -> Callable[..., Any]:
+        """``callback`` run under the node's lock (it shares the state with the period thread)."""
+
+        def run(*args: Any) -> Any:
+            with self._lock:
+                return callback(*args)
+
+        return run
+
     def on_shutdown(self) -> None:
-        """Publish the FK poses still batched, log the final counts."""
+        """Stop the period thread, publish the FK poses still batched, log the final counts."""
+        self._ticks_stop.set()
+        if self._tick_thread is not None:
+            self._tick_thread.join(timeout=1.0)
         self._flush_tcp()
         self.get_logger().info(f"stopped at step {self.k}: {self.counts}")
 
@@ -232,17 +249,34 @@ class Ur5Hardware(Node):
         # State 0 (the arm at rest, brakes on: known exactly ahead of time) goes out now,
         # stamped with its instant t0, realtime_start_lead_s from now, when the periods
         # begin: the reference pipeline fills its lead before the first period instead of
-        # racing it. The schedule runs on the steady clock, as the timer does (the stamps'
-        # system clock may be slewed against it by a time service), with its origin taken
-        # just before the timer is created: the ticks fall at t0 + k dt plus microseconds,
-        # so a tick counts as overrun only when it is a whole period late, the criterion of
-        # the sleep-loop baselines. The ticks of the start lead do nothing.
+        # racing it. The schedule runs on the steady clock (the stamps' system clock may be
+        # slewed against it by a time service): the period thread wakes at t0 + k dt, and a
+        # tick counts as overrun only when it is a whole period late, the criterion of the
+        # sleep-loop baselines.
         lead_ns = int(round(self.start_lead_s / self.dt_s)) * self.dt_ns
         self.t0_steady_ns = time.monotonic_ns() + lead_ns
         self.t0_ns = self.get_clock().now().nanoseconds + lead_ns
-        self._rt_timer = wall_timer(self, self.dt_s, self._realtime_tick)
         self._last_tick = time.perf_counter()
         self._publish_state()
+        self._tick_thread = threading.Thread(target=self._tick_loop, name="ur5_hw_period", daemon=True)
+        self._tick_thread.start()
+
+    def _tick_loop(self) -> None:
+        """Real time: the period thread. It sleeps to each tick's due time t0 + k dt on the
+        steady clock and ticks under the lock; after a late tick, the next is the next due
+        time still ahead. (An rclpy timer was measured here to wake 0.13 ms later than a
+        thread's sleep: 0.19 ms against 0.06 ms at the median.) The thread inherits the
+        process' scheduling (SCHED_FIFO where the orchestrator gives it)."""
+        k = 1
+        while not self._ticks_stop.is_set():
+            wait_ns = self.t0_steady_ns + k * self.dt_ns - time.monotonic_ns()
+            if wait_ns > 0:
+                time.sleep(wait_ns * 1e-9)
+            with self._lock:
+                if not self.running:
+                    return
+                self._realtime_tick()
+            k = max(k + 1, (time.monotonic_ns() - self.t0_steady_ns) // self.dt_ns + 1)
 
     # -- state out -----------------------------------------------------------------------
     def _stamp_ns(self) -> int:
@@ -427,7 +461,7 @@ class Ur5Hardware(Node):
                 "with the last valid command held"
             )
             self._catchup_origin = (time.perf_counter(), self.k)
-            self._catchup_timer = wall_timer(self, self.dt_s, self._lockstep_catchup)
+            self._catchup_timer = wall_timer(self, self.dt_s, self._locked(self._lockstep_catchup))
 
     def _lockstep_catchup(self) -> None:
         """Lockstep with the controller lost: the held command, one period per dt of wall
@@ -468,12 +502,8 @@ class Ur5Hardware(Node):
         the command held (each counted as missing), and state stamps stay within a period
         of the wall clock."""
         if not self.running:
-            if self._rt_timer is not None:
-                self._rt_timer.cancel()
             return
         since_t0_ns = time.monotonic_ns() - self.t0_steady_ns  # on the steady clock
-        if since_t0_ns < self.dt_ns // 2:
-            return  # the start lead: period 0 has not begun yet
         now = time.perf_counter()
         self.period_stats.add(now - self._last_tick)
         self._last_tick = now
