@@ -89,7 +89,10 @@ def _check_bag_up_to_the_fault(bag: Path, steps_planned: int) -> dict[str, int]:
     assert n - 10 <= len(tcp.stamp_ns) <= n  # FK poses go out in batches of 10
     m = len(commands.stamp_ns)
     np.testing.assert_array_equal(commands.stamp_ns, np.arange(m) * STEP_NS)
-    assert n - 3 <= m <= n  # every state answered but the last few (a killed writer loses what it was sending)
+    # every state answered but the last few: the last answers to a killed hardware can be lost
+    # to the recorder too (measured: up to 4 in about one run of five, before and after the
+    # real-time changes of session 2)
+    assert n - 6 <= m <= n
     assert len(refs.stamp_ns) >= m and len(poses.stamp_ns) >= len(refs.stamp_ns)
     np.testing.assert_array_equal(refs.stamp_ns, np.arange(len(refs.stamp_ns)) * STEP_NS)
     np.testing.assert_array_equal(poses.stamp_ns, np.arange(len(poses.stamp_ns)) * STEP_NS)

@@ -40,6 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from ur5_smfc.launch.cpu_latency import CpuLatencyRequest
+
 __all__ = [
     "DEFAULT_EXPERIMENT",
     "loop_figures",
@@ -364,10 +366,15 @@ def lockstep_figures(
     hardware -> controller -> hardware, so the ratio is comparable between machines.
     ``run_dir`` keeps the run (``run_dir/lockstep``); default: a removed temporary directory.
     """
-    before = pingpong_figures(pingpong_s)
-    summary = _run(raw, "lockstep", run_dir, progress)
-    after = pingpong_figures(pingpong_s)
+    # The run holds a CPU wake-up latency request (RunOptions.cpu_latency_us); the
+    # ping-pongs meet the machine in the same state.
+    with CpuLatencyRequest(0) as request:
+        held = request.held
+        before = pingpong_figures(pingpong_s)
+        summary = _run(raw, "lockstep", run_dir, progress)
+        after = pingpong_figures(pingpong_s)
     out = _run_figures(summary)
+    out["cpu_latency_request"] = {"held": held, "refusal": request.refusal}
     baseline = 0.5 * (before["round_trips_per_s"] + after["round_trips_per_s"])
     out["pingpong_baseline"] = {"before": before, "after": after, "round_trips_per_s_mean": baseline}
     out["steps_per_round_trip_rate"] = out["steps_per_wall_s"] / baseline if out["steps_per_wall_s"] else None

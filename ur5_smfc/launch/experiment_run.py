@@ -136,9 +136,11 @@ class RunOptions:
         realtime_priority: in real-time mode, the SCHED_FIFO priority of the control loop
             (ur5_hardware, smfc_controller), as ros2_control runs its loop, and 10 less for
             the reference pipeline; None: the normal scheduler.
-        cpu_latency_us: in real-time mode, the CPU wake-up latency [us] requested from the
-            kernel for the run (:class:`~ur5_smfc.launch.cpu_latency.CpuLatencyRequest`; 0:
-            the CPUs poll instead of halting); None: no request.
+        cpu_latency_us: the CPU wake-up latency [us] requested from the kernel for the run
+            (:class:`~ur5_smfc.launch.cpu_latency.CpuLatencyRequest`; 0: the CPUs poll
+            instead of halting): every message of the stack wakes a process, and on this VM
+            a halted CPU wakes slowly (lockstep, measured alternately: 1.13 x real time with
+            it, 0.90 to 1.02 without; real time: see the module). None: no request.
     """
 
     mode: str = "lockstep"
@@ -443,7 +445,7 @@ def run_experiment(
     failure: str | None = None
     failure_error: Ur5SmfcError | None = None
     baselines: dict[str, subprocess.Popen[str]] = {}
-    latency = CpuLatencyRequest(options.cpu_latency_us) if realtime and options.cpu_latency_us is not None else None
+    latency = CpuLatencyRequest(options.cpu_latency_us) if options.cpu_latency_us is not None else None
     with acquire_domain() as domain, (latency or contextlib.nullcontext()):
         summary["ros_domain_id"] = domain.domain_id
         if latency is not None:
