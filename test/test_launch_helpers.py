@@ -307,3 +307,44 @@ def test_probe_refuses_non_loopback_discovery(monkeypatch: pytest.MonkeyPatch) -
     with pytest.raises(ConfigurationError, match="LOCALHOST"):
         ReadinessProbe(5)
     assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SUBNET"
+
+
+NODE_WITH_A_FAILED_THREAD = """
+import sys, threading
+from rclpy.node import Node
+from ur5_smfc.nodes.runtime import run_node
+
+class Failing(Node):
+    def __init__(self):
+        super().__init__("failing_node")
+        self.fatal_error = None
+        def work():
+            try:
+                raise RuntimeError("period thread broke")
+            except RuntimeError as exc:
+                self.fatal_error = exc
+        threading.Thread(target=work).start()
+
+    @property
+    def finished(self):
+        return self.fatal_error is not None
+
+    def on_shutdown(self):
+        print("on_shutdown ran", flush=True)
+
+sys.exit(run_node(Failing, "failing_node", []))
+"""
+
+
+@pytest.mark.ros
+def test_a_node_whose_own_thread_failed_exits_with_status_1(lease: DomainLease) -> None:
+    """run_node ends the spin when the node says it is finished because its thread failed
+    (``fatal_error``), runs ``on_shutdown`` and returns 1, not 0."""
+    import subprocess
+
+    done = subprocess.run(
+        [sys.executable, "-c", NODE_WITH_A_FAILED_THREAD], env=child_environment(lease.domain_id),
+        capture_output=True, text=True, timeout=60,
+    )
+    assert done.returncode == 1, done.stderr
+    assert "on_shutdown ran" in done.stdout

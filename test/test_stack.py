@@ -94,7 +94,7 @@ def test_realtime_run_reports_timing_next_to_a_baseline(tmp_path: Path) -> None:
     # every period is accounted for once: answered in time, late, or missing (held)
     hw = {k: int(v) for k, v in summary["hardware_final"].items() if v.lstrip("-").isdigit()}
     accounted = hw["answered_in_time"] + hw["late_commands"] + hw["missing_commands"]
-    assert hw["steps"] - 1 <= accounted <= hw["steps"], hw
+    assert accounted == hw["steps"], hw
     assert hw["overrun_periods"] <= hw["missing_commands"]
     # the loop's scheduling, and the second baseline scheduled as the hardware
     if summary["scheduling"]["ur5_hardware"]["sched_fifo_priority"] is not None:

@@ -240,15 +240,14 @@ def _baseline_loop(duration_s: float, dt_s: float, priority: int | None, cpus: s
         "print(json.dumps({'periods': n, 'missed_periods': missed, 'missed_fraction': missed/n,"
         " 'wake_delay_p50_us': late[n//2]*1e6, 'wake_delay_p99_us': late[int(n*0.99)]*1e6}))\n"
     )
-    process = subprocess.Popen(
-        [sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
-        preexec_fn=(lambda: os.sched_setaffinity(0, cpus)) if cpus else None,
-    )
-    if priority is not None:
-        try:
+    process = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:  # before the interpreter is up (it starts no thread), as NodeProcess does
+        if cpus:
+            os.sched_setaffinity(process.pid, cpus)
+        if priority is not None:
             os.sched_setscheduler(process.pid, os.SCHED_FIFO, os.sched_param(priority))
-        except OSError:  # refused (no CAP_SYS_NICE): the loop's nodes were refused it too
-            pass
+    except OSError:  # refused (no CAP_SYS_NICE): the loop's nodes were refused it too
+        pass
     return process
 
 
@@ -442,6 +441,7 @@ def run_experiment(
         "feasibility": feasibility.summary(),
     }
     realtime = options.mode == "realtime"
+    completed = False  # the run reached its end (else the baselines are stopped at once)
     failure: str | None = None
     failure_error: Ur5SmfcError | None = None
     baselines: dict[str, subprocess.Popen[str]] = {}
@@ -526,6 +526,7 @@ def run_experiment(
                 probe.spin_for(2.5 * options.diagnostics_period_s)  # the last timing report
                 summary["command_timing"] = _command_timing({**watch.timing, **watch.hardware}, config.steps)
                 probe.spin_for(0.5)  # let the last messages reach the recorder
+                completed = True
         except Ur5SmfcError as err:
             failure = str(err)
             failure_error = err
@@ -551,11 +552,14 @@ def run_experiment(
             summary["executables"] = {p.label: str(p.executable) for p in processes}
             summary["peak_rss_mb"] = {p.label: p.peak_rss_mb for p in processes}
             for key, baseline in baselines.items():
+                if not completed and baseline.poll() is None:
+                    baseline.kill()  # the run failed or was interrupted: nothing to compare
                 try:
                     text, _ = baseline.communicate(timeout=config.duration_s + 30)
-                    summary[key] = json.loads(text)
+                    summary[key] = json.loads(text) if text else {"error": "stopped: the run failed"}
                 except (subprocess.TimeoutExpired, json.JSONDecodeError) as exc:
                     baseline.kill()
+                    baseline.wait()
                     summary[key] = {"error": str(exc)}
             if baselines and "command_timing" in summary:
                 summary["command_timing"].update(_baseline_ratios(summary))

@@ -10,7 +10,9 @@ factor drawn once in [1 - e, 1 + e] from a seed), one pure step per state.
   stamped k are held (whichever comes last triggers it); states and references are
   consumed in stamp order.
 - real time: each state is answered at once, with the reference of its own stamp when it
-  came already, else the newest older one (counted as a late reference). If that
+  came already, else the newest older one (counted as a late reference); a state ahead of
+  its instant (the hardware's start lead) whose reference has not come yet is answered
+  when that reference comes. If that
   reference is older than ``max_reference_age_s`` (or none came yet), or the state itself
   is older than ``max_state_age_s`` by the node clock, the controller holds safely instead:
   tau = G_n(q) - ``hold_damping_nm_s_rad`` qd (gravity compensation with damping, no
@@ -109,6 +111,7 @@ class SmfcController(Node):
         self.state_delay_stats = DurationStats()
         self.answer_stats = DurationStats()
         self._received_at = 0.0
+        self._early_state: tuple[int, np.ndarray, np.ndarray] | None = None  # real time, see _on_state
         self.get_logger().info(f"{law} controller ready ({'lockstep' if self.lockstep else 'real time'})")
 
     @property
@@ -157,6 +160,11 @@ class SmfcController(Node):
             self._hold(stamp, q, qd, "stale state", f"{age_state * 1e3:.1f} ms old, bound {self.max_state_age_s} s")
             return
         ref = self.references.get(stamp)
+        if ref is None and age_state < 0.0:
+            # A state ahead of its instant (the hardware's start lead: state 0 at rest goes
+            # out before the periods begin): its reference is on the way; answer on arrival.
+            self._early_state = (stamp, q, qd)
+            return
         if ref is None:
             older = [k for k in self.references if oldest_usable_ns <= k < stamp]
             if not older:
@@ -188,6 +196,10 @@ class SmfcController(Node):
             self.newest_reference_ns = stamp if self.newest_reference_ns is None else max(stamp, self.newest_reference_ns)
             if self.lockstep:
                 self._answer_ready(stamp)
+            elif self._early_state is not None and self._early_state[0] == stamp:
+                early, self._early_state = self._early_state, None
+                self._received_at = time.perf_counter()
+                self._command(early[0], early[1], early[2], ref)
 
     def _answer_ready(self, stamp: int) -> None:
         if stamp in self.states and stamp in self.references:

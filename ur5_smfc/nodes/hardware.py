@@ -101,6 +101,7 @@ class Ur5Hardware(Node):
         self._lock = threading.RLock()
         self._tick_thread: threading.Thread | None = None
         self._ticks_stop = threading.Event()
+        self.fatal_error: BaseException | None = None  # an error of the period thread
         self.lockstep = bool(declare(self, "use_sim_time", False, "lockstep (true) or real time (false)"))
         self.dt_s = dt_from_config(declare(self, "dt_s", 0.001, "control period [s]", 1e-4, 0.01))
         self.dt_ns = int(round(self.dt_s * 1e9))
@@ -173,6 +174,7 @@ class Ur5Hardware(Node):
         # real time: the answer to the current state came and was integrated already; the
         # next tick publishes the result
         self.advanced = False
+        self.last_applied_stamp_ns = -1  # real time: stamp of the newest command applied
         self.counts = {
             "steps": 0, "commands": 0, "rejected_commands": 0, "stale_commands": 0, "duplicate_commands": 0, "answered_in_time": 0, "late_commands": 0,
             "missing_commands": 0, "held_steps": 0, "braked_steps": 0, "saturated_steps": 0, "position_limit_hits": 0,
@@ -200,8 +202,9 @@ class Ur5Hardware(Node):
     # -- life cycle ----------------------------------------------------------------------
     @property
     def finished(self) -> bool:
-        """Never ends by itself: after ``max_steps`` time stops and the node keeps serving."""
-        return False
+        """Never ends by itself (after ``max_steps`` time stops and the node keeps serving),
+        but for an error in the period thread (``fatal_error``): the process then exits 1."""
+        return self.fatal_error is not None
 
     def _locked(self, callback: Callable[..., Any]) -> Callable[..., Any]:
         """``callback`` run under the node's lock (it shares the state with the period thread)."""
@@ -217,8 +220,10 @@ class Ur5Hardware(Node):
         self._ticks_stop.set()
         if self._tick_thread is not None:
             self._tick_thread.join(timeout=1.0)
-        self._flush_tcp()
-        self.get_logger().info(f"stopped at step {self.k}: {self.counts}")
+        with self._lock:
+            self.running = False
+            self._flush_tcp()
+            self.get_logger().info(f"stopped at step {self.k}: {self.counts}")
 
     def _flush_tcp(self) -> None:
         """Publish the batched FK poses (nav_msgs/Path on tcp_path), if any."""
@@ -268,15 +273,22 @@ class Ur5Hardware(Node):
         thread's sleep: 0.19 ms against 0.06 ms at the median.) The thread inherits the
         process' scheduling (SCHED_FIFO where the orchestrator gives it)."""
         k = 1
-        while not self._ticks_stop.is_set():
-            wait_ns = self.t0_steady_ns + k * self.dt_ns - time.monotonic_ns()
-            if wait_ns > 0:
-                time.sleep(wait_ns * 1e-9)
-            with self._lock:
-                if not self.running:
-                    return
-                self._realtime_tick()
-            k = max(k + 1, (time.monotonic_ns() - self.t0_steady_ns) // self.dt_ns + 1)
+        try:
+            while not self._ticks_stop.is_set():
+                wait_s = (self.t0_steady_ns + k * self.dt_ns - time.monotonic_ns()) * 1e-9
+                if wait_s > 0.05:  # the start lead: wake at once on shutdown
+                    self._ticks_stop.wait(wait_s - 0.01)
+                    continue
+                if wait_s > 0.0:
+                    time.sleep(wait_s)
+                with self._lock:
+                    if not self.running or self._ticks_stop.is_set():
+                        return
+                    self._realtime_tick()
+                k = max(k + 1, (time.monotonic_ns() - self.t0_steady_ns) // self.dt_ns + 1)
+        except Exception as exc:  # noqa: BLE001 - reported, and the node exits with status 1
+            self.fatal_error = exc
+            self.get_logger().fatal(f"period thread failed at step {self.k}: {exc!r}; the node stops")
 
     # -- state out -----------------------------------------------------------------------
     def _stamp_ns(self) -> int:
@@ -342,9 +354,8 @@ class Ur5Hardware(Node):
         if stamp_ns != current:
             if stamp_ns < current:
                 self.counts["stale_commands"] += 1
-                newer = self.pending is None or stamp_ns > self.pending[0]
-                if not self.lockstep and not self.advanced and newer:
-                    self.pending = (stamp_ns, tau)  # late, but newer than the held command
+                if not self.lockstep and not self.advanced:
+                    self._keep_late(stamp_ns, tau)
             return
         if self.advanced:
             self.counts["duplicate_commands"] += 1  # this state was answered already
@@ -354,12 +365,25 @@ class Ur5Hardware(Node):
             self.pending = (stamp_ns, tau)
             self._end_catchup("an answer to the current state arrived: lockstep resumes")
             self._lockstep_advance()
-        else:
-            # On time: integrate now, publish at the next tick (the state of its instant).
-            # The tick then only publishes, which leaves the controller the whole period.
-            self.pending = None
-            self._integrate(tau)
-            self.advanced = True
+            return
+        published = (current - self.t0_ns) // self.dt_ns
+        if time.monotonic_ns() >= self.t0_steady_ns + (published + 1) * self.dt_ns:
+            # The next tick is due already (it is late): the answer missed its period.
+            self._keep_late(stamp_ns, tau)
+            return
+        # On time: integrate now, publish at the next tick (the state of its instant). The
+        # tick then only publishes, which leaves the controller the whole period.
+        self.pending = None
+        self.last_applied_stamp_ns = stamp_ns
+        self._integrate(tau)
+        self.advanced = True
+        self.counts["answered_in_time"] += 1
+
+    def _keep_late(self, stamp_ns: int, tau: np.ndarray) -> None:
+        """Real time: keep a late answer for the next tick (zero-order hold of the newest
+        command), unless a newer one is kept or was applied already (a reordered one)."""
+        if stamp_ns > self.last_applied_stamp_ns and (self.pending is None or stamp_ns > self.pending[0]):
+            self.pending = (stamp_ns, tau)
 
     # -- stepping --------------------------------------------------------------------------
     def _integrate(self, tau: np.ndarray | None, served: bool = True) -> None:
@@ -513,7 +537,6 @@ class Ur5Hardware(Node):
         if self.advanced:
             self.advanced = False  # the answer came in time: its period is integrated
             self.pending = None
-            self.counts["answered_in_time"] += 1
         else:
             pending, self.pending = self.pending, None
             if pending is None:
@@ -521,6 +544,7 @@ class Ur5Hardware(Node):
                 self._integrate(None)
             else:  # the newest command answers an older state: late, but newer than nothing
                 self.counts["late_commands"] += 1
+                self.last_applied_stamp_ns = pending[0]
                 self._integrate(pending[1])
         while self.k < target and not (self.max_steps and self.k >= self.max_steps):
             self.counts["missing_commands"] += 1
@@ -551,6 +575,7 @@ class Ur5Hardware(Node):
         self.protective_stop = ""
         self.time_without_command_s = 0.0
         self.last_valid_command = None  # brakes stay on until a fresh valid command
+        self.pending = None  # nor is a late answer kept from before the reset applied
         response.success = True
         response.message = f"reset from protective stop ({was})" if was else "nothing to reset"
         self._event(response.message, OK)

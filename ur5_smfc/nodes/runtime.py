@@ -80,7 +80,8 @@ class StackNode(Protocol):
 
     @property
     def finished(self) -> bool:
-        """True when the node has nothing more to do and the process may exit."""
+        """True when the node has nothing more to do and the process may exit (a node
+        whose own thread failed says so and sets ``fatal_error``: the exit status is 1)."""
 
 
 def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
@@ -104,6 +105,9 @@ def run_node(factory: Callable[[], Node], name: str, args: Sequence[str] | None 
             executor.spin_until_future_complete(never, timeout_sec=_SPIN_SLICE_S)
         if stop.count:
             node.get_logger().info(f"{stop.signal_name} received: shutting down")
+        fatal = getattr(node, "fatal_error", None)
+        if fatal is not None:  # a node's own thread failed (logged there): not a clean end
+            status = EXIT_FAILURE
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigurationError as err:
