@@ -368,6 +368,9 @@ def _command_timing(hardware: Mapping[str, str], steps: int) -> dict[str, Any]:
         "period_p50_us": number("period_p50_us"),
         "period_p99_us": number("period_p99_us"),
         "overrun_periods": number("overrun_periods"),
+        # answers used for their period though they came after its due time (the tick for
+        # the next period was late, by less than a period): "late" in a stricter reading
+        "answered_after_due_time_fraction": number("answered_after_due_time") / steps if steps else math.nan,
         # the controller's side: state arrival after its nominal instant, state to command
         "controller_state_delay_p50_us": number("controller_state_delay_p50_us"),
         "controller_state_delay_p99_us": number("controller_state_delay_p99_us"),

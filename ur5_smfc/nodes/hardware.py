@@ -176,7 +176,7 @@ class Ur5Hardware(Node):
         self.advanced = False
         self.last_applied_stamp_ns = -1  # real time: stamp of the newest command applied
         self.counts = {
-            "steps": 0, "commands": 0, "rejected_commands": 0, "stale_commands": 0, "duplicate_commands": 0, "answered_in_time": 0, "late_commands": 0,
+            "steps": 0, "commands": 0, "rejected_commands": 0, "stale_commands": 0, "duplicate_commands": 0, "answered_in_time": 0, "answered_after_due_time": 0, "late_commands": 0,
             "missing_commands": 0, "held_steps": 0, "braked_steps": 0, "saturated_steps": 0, "position_limit_hits": 0,
             "position_limit_events": 0, "protective_stops": 0, "overrun_periods": 0,
         }
@@ -368,9 +368,10 @@ class Ur5Hardware(Node):
             return
         published = (current - self.t0_ns) // self.dt_ns
         if time.monotonic_ns() >= self.t0_steady_ns + (published + 1) * self.dt_ns:
-            # The next tick is due already (it is late): the answer missed its period.
-            self._keep_late(stamp_ns, tau)
-            return
+            # The next tick is due but has not run (it is late by less than a period, as
+            # the sleep-loop baselines' wake-ups may be without counting as missed): the
+            # answer still serves its period; counted, for the stricter reading.
+            self.counts["answered_after_due_time"] += 1
         # On time: integrate now, publish at the next tick (the state of its instant). The
         # tick then only publishes, which leaves the controller the whole period.
         self.pending = None
