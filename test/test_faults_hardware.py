@@ -515,9 +515,15 @@ class TestRealtime:
         the late tick integrates the missed periods with the command held (overrun), but
         the controller had no state to answer then, so the watchdog does not count them."""
         hw = realtime_hw
-        hw.fresh_start()
-        hw.steps(50, hold)
-        before = hw.wait_status(lambda s: s["protective_stop"] == "false", "a report before the stall")
+        for _ in range(5):  # on a busy machine the test's own answers can trip the watchdog
+            hw.fresh_start()
+            hw.steps(50, hold)
+            last = hw.states[-1].stamp_ns
+            before = hw.wait_status(lambda s: int(s["stamp_ns"]) >= last, "a report before the stall")
+            if before["protective_stop"] == "false":
+                break
+        else:
+            pytest.fail(f"the arm does not stay released before the stall: {before['last_event']}")
         os.kill(hw.process.pid, signal.SIGSTOP)
         try:
             time.sleep(0.15)

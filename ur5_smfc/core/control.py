@@ -561,6 +561,51 @@ class SmfcLaw:
 
 
 # --------------------------------------------------------------------------------------------
+# what the stateless baselines share
+
+
+class _StatelessLaw:
+    """The part SMC and PD share: no state, so ``update`` is the identity and ``step`` is
+    ``torque``; ``model`` and ``params`` checked once at construction."""
+
+    model: NominalDynamics
+    params: Any
+
+    def _check_fields(self, params_type: type) -> None:
+        if not isinstance(self.params, params_type):
+            raise ConfigurationError("params", self.params, params_type.__name__)
+        if not isinstance(self.model, NominalDynamics):
+            raise ConfigurationError("model", self.model, "an object with mass_matrix, coriolis and gravity")
+
+    @staticmethod
+    def _check_state(state: object) -> None:
+        if not isinstance(state, EmptyState):
+            raise ValueError(f"state must be an EmptyState, got {type(state).__name__}")
+
+    def initial_state(self) -> EmptyState:
+        """No state."""
+        return EmptyState()
+
+    def torque(
+        self, state: EmptyState, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike]
+    ) -> tuple[np.ndarray, None]:  # pragma: no cover - each law has its own
+        """(tau [N m] (6,), None)."""
+        raise NotImplementedError
+
+    def step(
+        self, state: EmptyState, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike], dt_s: float
+    ) -> tuple[np.ndarray, EmptyState]:
+        """Torque of the law; returns (tau [N m] (6,), the same empty state)."""
+        _check_dt(dt_s)
+        return self.torque(state, measurement, reference)[0], state
+
+    def update(self, state: EmptyState, pending: None, dt_s: float) -> EmptyState:
+        """No state: ``state`` itself."""
+        _check_dt(dt_s)
+        return state
+
+
+# --------------------------------------------------------------------------------------------
 # SMC
 
 
@@ -607,7 +652,7 @@ class SmcParameters:
 
 
 @dataclass(frozen=True, eq=False)
-class SmcLaw:
+class SmcLaw(_StatelessLaw):
     """Classical SMC with a boundary layer (see :class:`SmcParameters`); stateless."""
 
     model: NominalDynamics
@@ -616,10 +661,7 @@ class SmcLaw:
 
     def __post_init__(self) -> None:
         """Check the parameter and model types."""
-        if not isinstance(self.params, SmcParameters):
-            raise ConfigurationError("params", self.params, "SmcParameters")
-        if not isinstance(self.model, NominalDynamics):
-            raise ConfigurationError("model", self.model, "an object with mass_matrix, coriolis and gravity")
+        self._check_fields(SmcParameters)
 
     @cached_property
     def _gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -630,23 +672,11 @@ class SmcLaw:
             np.asarray(p.linear_gain_nm_s_rad),
         )
 
-    def initial_state(self) -> EmptyState:
-        """No state."""
-        return EmptyState()
-
-    def step(
-        self, state: EmptyState, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike], dt_s: float
-    ) -> tuple[np.ndarray, EmptyState]:
-        """Torque of the SMC law; returns (tau [N m] (6,), the same empty state)."""
-        _check_dt(dt_s)
-        return self.torque(state, measurement, reference)[0], state
-
     def torque(
         self, state: EmptyState, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike]
     ) -> tuple[np.ndarray, None]:
         """(tau [N m] (6,), None): the SMC law has nothing to update."""
-        if not isinstance(state, EmptyState):
-            raise ValueError(f"state must be an EmptyState, got {type(state).__name__}")
+        self._check_state(state)
         q, qd, q_d, qd_d, qdd_d = _unpack(measurement, reference)
         lam = self.params.lambda_
         K, inv_phi, Kd = self._gains
@@ -656,11 +686,6 @@ class SmcLaw:
         M, c, g = _model_terms(self.model, q, qd)
         tau = M @ (qdd_d + lam * edot) + c + g + K * np.clip(s * inv_phi, -1.0, 1.0) + Kd * s
         return tau, None
-
-    def update(self, state: EmptyState, pending: None, dt_s: float) -> EmptyState:
-        """No state: ``state`` itself."""
-        _check_dt(dt_s)
-        return state
 
 
 # --------------------------------------------------------------------------------------------
@@ -689,7 +714,7 @@ class PdParameters:
 
 
 @dataclass(frozen=True, eq=False)
-class PdLaw:
+class PdLaw(_StatelessLaw):
     """PD + gravity compensation (see :class:`PdParameters`); stateless."""
 
     model: NominalDynamics
@@ -698,39 +723,19 @@ class PdLaw:
 
     def __post_init__(self) -> None:
         """Check the parameter and model types."""
-        if not isinstance(self.params, PdParameters):
-            raise ConfigurationError("params", self.params, "PdParameters")
-        if not isinstance(self.model, NominalDynamics):
-            raise ConfigurationError("model", self.model, "an object with mass_matrix, coriolis and gravity")
-
-    def initial_state(self) -> EmptyState:
-        """No state."""
-        return EmptyState()
-
-    def step(
-        self, state: EmptyState, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike], dt_s: float
-    ) -> tuple[np.ndarray, EmptyState]:
-        """Torque of the PD law; returns (tau [N m] (6,), the same empty state)."""
-        _check_dt(dt_s)
-        return self.torque(state, measurement, reference)[0], state
+        self._check_fields(PdParameters)
 
     def torque(
         self, state: EmptyState, measurement: Sequence[ArrayLike], reference: Sequence[ArrayLike]
     ) -> tuple[np.ndarray, None]:
         """(tau [N m] (6,), None): the PD law has nothing to update."""
-        if not isinstance(state, EmptyState):
-            raise ValueError(f"state must be an EmptyState, got {type(state).__name__}")
+        self._check_state(state)
         q, qd, q_d, qd_d, _ = _unpack(measurement, reference)
         g = np.asarray(self.model.gravity(q), dtype=float)
         if g.shape != (N_JOINTS,):
             raise ValueError(f"nominal model returned G of shape {g.shape}")
         tau = np.asarray(self.params.kp_nm_rad) * (q_d - q) + np.asarray(self.params.kd_nm_s_rad) * (qd_d - qd) + g
         return tau, None
-
-    def update(self, state: EmptyState, pending: None, dt_s: float) -> EmptyState:
-        """No state: ``state`` itself."""
-        _check_dt(dt_s)
-        return state
 
 
 # --------------------------------------------------------------------------------------------
