@@ -22,16 +22,18 @@ Time modes (``use_sim_time``):
   40 x 2 s to act. With the brakes on (no valid command since the start or a reset, or a
   protective stop) nothing moves, so time waits ``lockstep_wait_s`` a period as before: a
   stack whose nodes come up late (the first ``/clock`` missed, say) gets going once they do.
-- **real time** (``use_sim_time: false``): a wall-clock timer of period ``dt_s`` publishes
-  state k at t0 + k dt, stamped with that nominal time so that references and commands can
-  be matched to it. t0 is ``realtime_start_lead_s`` (0.2 s) after the start: state 0, the
+- **real time** (``use_sim_time: false``): a period thread, sleeping to each due time on the
+  steady clock, publishes state k at t0 + k dt, stamped with that nominal time so that
+  references and commands can be matched to it. t0 is ``realtime_start_lead_s`` (0.2 s) after the start: state 0, the
   arm at rest with the brakes on, is known exactly and goes out at the start, so that the
   reference pipeline is ahead before the first period. The answer to state k, if it comes
   before the next tick, is integrated over period k at once, and the tick only publishes
   the result (the whole period is the controller's); otherwise the tick integrates period
   k with the newest valid command (zero-order hold): a command that answers an older
   state (late) or the last one held (missing). A tick more than a period late integrates
-  the periods it missed too (overrun, counted missing). Period, latency and plant-step
+  the periods it missed too (overrun, counted missing). An answer that comes after the
+  next period's due time but before that (late) tick still serves its period and is
+  counted in ``answered_after_due_time``. Period, wake-up, latency and plant-step
   statistics go to ``/diagnostics``.
 
 Safety, as on the real controller: a command with NaN/inf, the wrong length or unknown
