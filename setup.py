@@ -43,6 +43,9 @@ setup(
         "test": [
             "pytest>=8,<10",
             "pytest-timeout>=2.3,<3",
+            # the unit tier on two workers (test.sh); line coverage (pytest --cov=ur5_smfc)
+            "pytest-xdist>=3.5,<4",
+            "pytest-cov>=5,<8",
             # Foxglove's ROS 2 decoder: every message of a recorded bag must decode with it
             "mcap-ros2-support>=0.5,<0.7",
             # test/test_ament_install.py: `colcon build` of the ament_python layout that

@@ -22,6 +22,9 @@ Sections:
   realtime  the default experiment (the paper's gains) in real time: late/missing fraction, latency
             and period p50/p99, next to two 1 kHz sleep loops (a bare one beside the run,
             one scheduled as the hardware alone before and after it) and their ratios.
+  idle      an idle and a protectively stopped real-time ur5_hardware: CPU share of a core
+            over ``--idle-window-s`` each, and the share of the stopped window's periods that
+            published a state (``ur5_smfc.bench.idle``).
   (``ur5_smfc.bench.loop``; each ROS section in a ROS domain of its own.)
 """
 
@@ -37,6 +40,7 @@ from typing import Any
 
 import yaml
 
+from ur5_smfc.bench.idle import idle_figures
 from ur5_smfc.bench.ik import run_ik_benchmark
 from ur5_smfc.bench.loop import lockstep_figures, loop_figures, realtime_figures
 
@@ -92,6 +96,12 @@ def realtime_section(args: argparse.Namespace) -> dict[str, Any]:
     return realtime_figures(raw, run_dir=args.run_dir)
 
 
+@section("idle")
+def idle_section(args: argparse.Namespace) -> dict[str, Any]:
+    """An idle and a stopped real-time hardware node: CPU share, states published."""
+    return idle_figures(window_s=args.idle_window_s)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line (every section's options included)."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -115,6 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--run-dir", type=Path, default=None,
         help="keep the ROS runs in RUN_DIR/lockstep and RUN_DIR/realtime (default: temporary, removed)",
     )
+    idle = parser.add_argument_group("idle section")
+    idle.add_argument("--idle-window-s", type=float, default=10.0, help="each measured window [s]")
     return parser
 
 
@@ -124,8 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.ik_poses < 1 or args.ik_analytic_poses < 1:
         print("--ik-poses and --ik-analytic-poses must be >= 1", file=sys.stderr)
         return 2
-    if args.loop_repeats < 1 or not args.pingpong_s > 0:
-        print("--loop-repeats must be >= 1 and --pingpong-s > 0", file=sys.stderr)
+    if args.loop_repeats < 1 or not args.pingpong_s > 0 or not args.idle_window_s > 0:
+        print("--loop-repeats must be >= 1, --pingpong-s and --idle-window-s > 0", file=sys.stderr)
         return 2
     report: dict[str, Any] = {}
     for name in args.only or list(SECTIONS):

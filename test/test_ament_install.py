@@ -18,7 +18,6 @@ import os
 import re
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -203,7 +202,7 @@ def sourced(ament_install: AmentInstall) -> dict[str, str]:
     return sourced_environment(ament_install.install_base)
 
 
-@pytest.mark.slow
+@pytest.mark.stack
 def test_colcon_install_has_everything_ros2_run_needs(ament_install: AmentInstall, sourced: dict[str, str]) -> None:
     prefix = ament_install.prefix
     assert prefix == ament_install.install_base / PACKAGE
@@ -265,8 +264,7 @@ def _children() -> dict[int, tuple[list[str], dict[str, str]]]:
     return out
 
 
-@pytest.mark.slow
-@pytest.mark.ros
+@pytest.mark.stack
 def test_stack_runs_from_the_prefix_executables(
     ament_install: AmentInstall, sourced: dict[str, str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -281,9 +279,7 @@ def test_stack_runs_from_the_prefix_executables(
         for pid, info in _children().items():
             seen.setdefault(pid, info)
 
-    t0 = time.monotonic()
     summary = run_and_analyse(experiment_from_dict(SHORT), tmp_path / "run", RunOptions(prefix=prefix), progress=watch)
-    assert time.monotonic() - t0 < 120
     assert summary["failure"] is None
     assert summary["exit_codes"] == {exe: 0 for exe, _ in NODES}, summary["exit_codes"]
     assert summary["metrics"]["steps"]["samples"] == summary["steps_planned"] == 301

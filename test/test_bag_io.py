@@ -266,6 +266,7 @@ def test_mcap_reader_decodes_with_the_embedded_schemas(reference: dict[str, Any]
     assert len(decoded["/diagnostics"]) == N // 10
 
 
+@pytest.mark.stack
 def test_read_path_imports_no_rclpy(reference: dict[str, Any]) -> None:
     code = textwrap.dedent(
         f"""

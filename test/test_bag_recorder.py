@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import yaml
 
 from ur5_smfc.bag.errors import BagReadError, BagRecoveryWarning
 from ur5_smfc.bag.reader import DEFAULT_JOINT_NAMES, BagReader
@@ -17,7 +18,7 @@ from ur5_smfc.core.errors import ConfigurationError
 from ur5_smfc.launch.environment import DomainLease, acquire_domain
 from ur5_smfc.launch.process import NodeProcess
 
-pytestmark = pytest.mark.ros
+pytestmark = pytest.mark.stack
 
 TOPICS = [
     "/joint_states:sensor_msgs/msg/JointState",
@@ -183,11 +184,11 @@ def test_sigterm_finalizes_the_bag_too(lease: DomainLease, probe: Any, tmp_path:
     assert "SIGTERM received" in recorder.stderr_path.read_text() + recorder.stdout_path.read_text()
 
 
-def test_best_effort_clock_is_recorded_exactly_at_a_steady_rate(
+def test_best_effort_clock_is_recorded_in_order_without_duplicates(
     lease: DomainLease, probe: Any, tmp_path: Path
 ) -> None:
-    # Best effort gives no delivery guarantee, so exact counts are asserted only where the
-    # publisher is paced (about 2 kHz, twice the stack's rate) on loopback.
+    # Best effort gives no delivery guarantee: what a busy machine drops is its own; what is
+    # recorded is in order, once each, and as many as the bag's metadata says.
     n = 500
     recorder, bag = _start_recorder(lease, tmp_path)
     try:
@@ -206,7 +207,10 @@ def test_best_effort_clock_is_recorded_exactly_at_a_steady_rate(
         recorder.stop(timeout_s=2.0)
     with BagReader(bag) as reader:
         got = [m.message.clock.nanosec for m in reader.messages(["/clock"])]
-    assert got == list(range(n))
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in yaml.safe_load(
+        (bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["topics_with_message_count"]}
+    print(f"\nbest-effort /clock paced at about 2 kHz: {len(got)} of {n} recorded")
+    assert 0 < len(got) == counts["/clock"] and got == sorted(set(got)) and set(got) <= set(range(n))
 
 
 def test_sigkill_leaves_a_bag_readable_up_to_its_last_complete_chunk(

@@ -17,7 +17,7 @@ import pytest
 from ur5_smfc.launch.environment import acquire_domain
 from ur5_smfc.nodes.settings import BAG_RECORDER, SUMMARIES, TABLES, help_text
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = pytest.mark.stack
 
 EXECUTABLES = ("ur5_hardware", "smfc_controller", "ekf_ik", "trajectory_publisher", "bag_recorder")
 WATCH_S = 1.5  # discovery of a node that started takes well under this on loopback

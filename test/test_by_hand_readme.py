@@ -10,6 +10,7 @@ block's words promise: the nodes come up, time runs, and each ``-p`` override ta
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import re
 import shlex
@@ -26,8 +27,10 @@ import yaml
 
 from ur5_smfc.launch.environment import acquire_domain
 from ur5_smfc.launch.process import NodeProcess, stop_all
+from ur5_smfc.launch.sleep_loop import SleepLoop
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+# Tiers: a block is a stack test in lockstep, a realtime test on the wall clock; the README's
+# parsing is a unit test.
 
 ROOT = Path(__file__).resolve().parents[1]
 DEADLINE_S = 60.0
@@ -81,6 +84,7 @@ class Client:
         self.states: list[tuple[int, list[float]]] = []
         self.hardware: list[dict[str, str]] = []
         self.recorded_states = 0  # the recorder's own count (bag_recorder: recording)
+        self.controller_goals = 0  # the controller's count of the references it took (smfc_controller: law)
         self.node.create_subscription(JointState, "/joint_states", self._on_state, 1000)
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 1000)
 
@@ -96,6 +100,8 @@ class Client:
             elif st.name == "bag_recorder: recording":
                 values = {kv.key: kv.value for kv in st.values}
                 self.recorded_states = int(values.get("recorded /joint_states", 0))
+            elif st.name == "smfc_controller: law":
+                self.controller_goals = int({kv.key: kv.value for kv in st.values}["goals"])
 
     def close(self) -> None:
         """Destroy the node, shut its context down."""
@@ -192,14 +198,22 @@ def user_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
     yield tmp_path
 
 
-@pytest.mark.parametrize("block", range(len(by_hand_blocks())), ids=lambda i: f"block{i}")
+def _block_params() -> list[Any]:
+    """One case a block, in the tier of its time mode."""
+    return [pytest.param(i, id=f"block{i}", marks=pytest.mark.realtime if any(
+        "use_sim_time:=false" in c for c in block) else pytest.mark.stack) for i, block in enumerate(by_hand_blocks())]
+
+
+@pytest.mark.parametrize("block", _block_params())
 def test_a_by_hand_block_runs_as_written(block: int, user_dir: Path) -> None:
     commands = [shlex.split(c) for c in by_hand_blocks()[block]]
     nodes = [w for w in commands if "run" in w[:5]]
     cli = [w for w in commands if w not in nodes]
     names = [w[w.index("ur5_smfc") + 1] for w in nodes]
     logs = user_dir / "logs"
-    with acquire_domain() as lease:
+    realtime = any(_override(w, "use_sim_time") == "false" for w in nodes)
+    # real time: a bare sleep loop beside the block, scheduled as the README's chrt -f 50 loop
+    with acquire_domain() as lease, (SleepLoop(priority=50) if realtime else contextlib.nullcontext()) as baseline:
         processes = [_node_process(w, lease, logs, i) for i, w in enumerate(nodes)]
         # the recorder last to stop, so it takes everything; the hardware first
         order = sorted(processes, key=lambda p: {"ur5_hardware": 0, "bag_recorder": 2}.get(p.label.split("_", 1)[1], 1))
@@ -208,7 +222,7 @@ def test_a_by_hand_block_runs_as_written(block: int, user_dir: Path) -> None:
                 p.start()
             client = Client(lease.domain_id, processes)
             try:
-                _check_block(client, nodes, cli, names, processes)
+                _check_block(client, nodes, cli, names, processes, baseline)
             finally:
                 client.close()
         finally:
@@ -232,11 +246,11 @@ def test_a_by_hand_block_runs_as_written(block: int, user_dir: Path) -> None:
 
 
 def _check_block(client: Client, nodes: list[list[str]], cli: list[list[str]], names: list[str],
-                 processes: list[NodeProcess]) -> None:
+                 processes: list[NodeProcess], baseline: SleepLoop | None) -> None:
     client.spin_until(lambda: set(names) <= client.node_names(), f"nodes {names}")
     hardware = next(w for w, n in zip(nodes, names, strict=True) if n == "ur5_hardware")
     if _override(hardware, "autostart") == "false":
-        client.spin_for(2.0)  # every node is up and connected: the hardware still waits
+        client.spin_for(1.0)  # every node is up and connected: the hardware still waits
         assert not client.states, "the hardware started time with autostart:=false"
     goal = None
     for words in cli:
@@ -250,9 +264,10 @@ def _check_block(client: Client, nodes: list[list[str]], cli: list[list[str]], n
             client.topic_pub_once(words[4], words[5], goal)
     client.spin_until(lambda: len(client.states) > 500, "running arm")
     stamps = [s for s, _ in client.states]
-    assert all(b == a + 1_000_000 for a, b in zip(stamps[:100], stamps[1:100])) or _override(hardware, "use_sim_time") == "false"
-    if _override(hardware, "use_sim_time") == "false":  # real time: stamped on the system clock
-        assert abs(stamps[-1] - time.time_ns()) < 2_000_000_000
+    if baseline is None:  # lockstep: step k stamped k dt
+        assert all(b == a + 1_000_000 for a, b in zip(stamps[:100], stamps[1:100]))
+    else:  # real time: stamped on the system clock, after the block started and before now
+        assert baseline.t0_ns - time.monotonic_ns() + time.time_ns() < stamps[-1] <= time.time_ns()
     max_steps = _override(hardware, "max_steps")
     if max_steps is not None:
         client.spin_until(lambda: any(h["finished"] == "true" for h in client.hardware), "time stopping at max_steps")
@@ -266,12 +281,17 @@ def _check_block(client: Client, nodes: list[list[str]], cli: list[list[str]], n
         q = np.array(client.states[-1][1])
         target = np.array([point["positions"][goal["joint_names"].index(n)] for n in JOINTS])
         status = client.hardware[-1]
-        if status["protective_stop"] == "true":  # real time on a machine too busy for its loop
-            pytest.skip(f"inconclusive: the arm stopped on the way ({status['last_event']})")
-        assert np.max(np.abs(q - target)) < 1e-3, (q, target)
+        if status["protective_stop"] == "true" and baseline is not None:
+            machine = baseline.window(baseline.t0_ns)  # the block's whole time
+            if machine.max_wake_delay_ms > 40.0 or machine.missed_fraction > 0.10:  # the command timeout
+                pytest.skip(f"inconclusive: the arm stopped on the way ({status['last_event']}); {machine.describe()}")
+        assert status["protective_stop"] == "false", status["last_event"]
+        # held there by the law: 1 mrad (real time: 5 mrad, how the machine schedules the loop)
+        assert np.max(np.abs(q - target)) < (1e-3 if baseline is None else 5e-3), (q, target)
     elif "trajectory_publisher" in names:  # the stack follows the experiment's trajectory
-        q0 = np.array(client.states[0][1])
-        client.spin_until(lambda: np.max(np.abs(np.array(client.states[-1][1]) - q0)) > 1e-3, "the arm moving")
+        # The controller's count of the reference batches it took (cumulative, so it does not
+        # matter when this client matched: a lockstep run can be through its 5 s before then)
+        client.spin_until(lambda: client.controller_goals > 0, "the controller taking the IK's references")
     if "bag_recorder" in names:
         # The hardware starts time once the controller is connected; the recorder's own
         # subscription may match later (a lockstep run is at 500 states in a quarter

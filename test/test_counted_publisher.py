@@ -19,7 +19,7 @@ from std_msgs.msg import String
 from ur5_smfc.launch.environment import acquire_domain
 from ur5_smfc.nodes.diagnostics import CountedPublisher, connection_status
 
-pytestmark = pytest.mark.ros
+pytestmark = pytest.mark.stack
 
 KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 

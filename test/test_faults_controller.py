@@ -28,7 +28,7 @@ from ur5_smfc.core.robot import JOINT_NAMES
 from ur5_smfc.launch.environment import acquire_domain
 from ur5_smfc.launch.process import NodeProcess
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+# Tiers: the real-time controller's wiring is a realtime test, the start-up refusals stack tests.
 
 DEADLINE_S = 30.0
 # max_state_age_s (default 0.02 s) for these tests: fifty times the default, so that a busy
@@ -67,11 +67,12 @@ class Rig:
         for pub in (self.pub_state, self.pub_ref):
             probe.wait_for_subscribers(pub, 1, timeout_s=DEADLINE_S, watch=[process])
         probe.wait_for_publishers(self.sub_cmd, 1, timeout_s=DEADLINE_S, watch=[process])
-        # Matched on our side is not yet spinning and matched on the controller's: send fresh
-        # inputs until it tracks one (it holds while states come without references).
+        # Matched on our side is not yet matched on the controller's: send fresh inputs until
+        # it says it tracks one (it holds the measured position, with the law, while states come
+        # without references: a torque other than the safe hold is not yet tracking).
         deadline = time.monotonic() + DEADLINE_S
-        while not any(not np.allclose(tau, safe_hold(Q, QD)) for tau in self.commands.values()):
-            assert time.monotonic() < deadline, "the controller never answered"
+        while not any(d["holding"] == "false" for d in self.diagnostics):
+            assert time.monotonic() < deadline, f"the controller never tracked: {self.diagnostics[-1:]}"
             process.check_running()
             now = time.time_ns()
             self.reference(now)
@@ -99,13 +100,28 @@ class Rig:
 
         self.pub_ref.publish(joint_reference_message(stamp_ns, q_d, np.zeros(6), np.zeros(6)))
 
+    def goal(self, duration_s: float = 10.0, q_d: np.ndarray = Q + 0.05) -> None:
+        """A goal holding ``q_d`` from now for ``duration_s``, taken by the controller before
+        this returns (its count of goals went up): the states sent in its window are tracked
+        whatever order the machine delivers the two topics in."""
+        from ur5_smfc.nodes.conversions import joint_trajectory_message
+
+        goals = int(self.diagnostics[-1]["goals"]) if self.diagnostics else 0
+        now = time.time_ns()
+        zero = np.zeros(6)
+        self.pub_ref.publish(joint_trajectory_message([now, now + int(duration_s * 1e9)], [(q_d, zero, zero)] * 2))
+        self.probe.spin_until(lambda: bool(self.diagnostics) and int(self.diagnostics[-1]["goals"]) > goals,
+                              timeout_s=DEADLINE_S, what="the goal taken", watch=[self.process])
+
     def answered(self, stamps: list[int]) -> list[np.ndarray]:
-        """Spin until every stamp got its command; return them in order."""
-        self.probe.spin_until(lambda: all(s in self.commands for s in stamps), timeout_s=DEADLINE_S,
+        """Spin until the last stamp got its command; return the commands of the stamps
+        answered, in order. In real time the controller answers the newest state it holds
+        (its reader keeps the last 5): which earlier ones a burst skips is the machine's."""
+        self.probe.spin_until(lambda: stamps[-1] in self.commands, timeout_s=DEADLINE_S,
                               what="commands", watch=[self.process],
                               missing=lambda: [f"{sum(s not in self.commands for s in stamps)} of {len(stamps)}",
                                                f"{len(self.commands)} commands received"])
-        return [self.commands[s] for s in stamps]
+        return [self.commands[s] for s in stamps if s in self.commands]
 
     def report(self, condition: Any, what: str) -> dict[str, str]:
         start = len(self.diagnostics)
@@ -139,23 +155,26 @@ def rig(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Rig]:
 
 
 def _fresh(rig: Rig) -> Any:
+    """Fresh states, inside the goal :meth:`Rig.goal` gave."""
     def make(now: int) -> int:
-        rig.reference(now)
         rig.state(now)
         return now
 
     return make
 
 
+@pytest.mark.realtime
 def test_the_node_tracks_holds_a_stale_state_and_rejects_bad_inputs(rig: Rig) -> None:
     """The wiring of the controller box (its rules are tested in virtual time in
     test_joint_controller.py): fresh inputs give the law; a stale state by the node's clock
     the safe hold, reported; unusable states and goals are rejected, counted and logged."""
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+    rig.goal()
+    before = int(rig.diagnostics[-1]["commands"])
     taus = rig.run(20, _fresh(rig))
     assert all(np.all(np.isfinite(t)) and not np.allclose(t, safe_hold(Q, QD)) for t in taus)
-    status = rig.report(lambda d: int(d["commands"]) >= 20 and d["holding"] == "false", "tracking")
+    status = rig.report(lambda d: int(d["commands"]) >= before + len(taus) and d["holding"] == "false", "tracking")
     assert status["message"] == "tracking"
 
     def stale(now: int) -> int:
@@ -168,6 +187,7 @@ def test_the_node_tracks_holds_a_stale_state_and_rejects_bad_inputs(rig: Rig) ->
         np.testing.assert_allclose(tau, safe_hold(Q, QD), rtol=1e-12, atol=1e-12)
     status = rig.report(lambda d: d["hold_reason"] == "stale state", "stale state report")
     assert f"ms old, bound {MAX_AGE_S} s" in status["last_issue"] and status["message"].startswith("holding")
+    rig.goal()
     rig.run(5, _fresh(rig))
     rig.report(lambda d: d["holding"] == "false", "tracking again")
 
@@ -192,6 +212,7 @@ def test_the_node_tracks_holds_a_stale_state_and_rejects_bad_inputs(rig: Rig) ->
     assert "goal rejected: positions of points [0] are not finite" in log
 
 
+@pytest.mark.stack
 @pytest.mark.parametrize(
     ("parameters", "message"),
     [

@@ -26,7 +26,7 @@ from ur5_smfc.core.robot import robot_parameters
 from ur5_smfc.launch.environment import acquire_domain
 from ur5_smfc.launch.process import NodeProcess
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = pytest.mark.stack
 
 DEADLINE_S = 30.0
 DT_S = 0.001

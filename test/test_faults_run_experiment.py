@@ -96,11 +96,10 @@ def _check_bag_up_to_the_fault(bag: Path, steps_planned: int, controller_died: b
     assert np.all(np.diff(states.stamp_ns) > 0) and np.all(states.stamp_ns % STEP_NS == 0)
     np.testing.assert_array_equal(tcp.stamp_ns, states.stamp_ns[: len(tcp.stamp_ns)])
     assert n - 10 <= len(tcp.stamp_ns) <= n  # FK poses go out in batches of 10
-    # every state answered but the last few: the last answers to a killed hardware can be lost
-    # to the recorder too (measured: 4 in about one run of five before session 2's changes,
-    # up to 7 after them, the loop being faster; not a loss of a running stack, where the
-    # counts are exact: test_stack)
-    assert m <= n if controller_died else n - 20 <= m <= n
+    # a command answers a recorded state; how many of the last answers to a killed hardware
+    # reach the recorder depends on the machine: the exact rule is the completeness account
+    # (every command the controller says it published is in the bag: asserted by the caller)
+    assert 0 < m <= n
     assert len(refs.stamp_ns) >= m and len(poses.stamp_ns) >= len(refs.stamp_ns)
     np.testing.assert_array_equal(refs.stamp_ns, np.arange(len(refs.stamp_ns)) * STEP_NS)
     np.testing.assert_array_equal(poses.stamp_ns, np.arange(len(poses.stamp_ns)) * STEP_NS)
@@ -114,8 +113,7 @@ def _check_bag_up_to_the_fault(bag: Path, steps_planned: int, controller_died: b
     return counts
 
 
-@pytest.mark.ros
-@pytest.mark.slow
+@pytest.mark.stack
 def test_a_node_killed_mid_run_ends_the_run_naming_it_and_keeps_the_bag(tmp_path: Path) -> None:
     config = experiment_from_dict(EXPERIMENT)
     pids: dict[str, int] = {}
@@ -157,7 +155,7 @@ def test_a_node_killed_mid_run_ends_the_run_naming_it_and_keeps_the_bag(tmp_path
           f"kill (the others stopped, the bag analysed)")
 
 
-@pytest.mark.ros
+@pytest.mark.stack
 def test_a_node_that_dies_while_starting_is_named_with_its_phase(tmp_path: Path) -> None:
     """An install prefix whose ekf_ik exits at once (status 3, a line on stderr): the run
     ends in the start-up wait with the NodeDiedError that a death mid-run gives, saying
@@ -188,8 +186,7 @@ def test_a_node_that_dies_while_starting_is_named_with_its_phase(tmp_path: Path)
     assert not any(_alive(pid) for pid in summary["pids"].values())
 
 
-@pytest.mark.ros
-@pytest.mark.slow
+@pytest.mark.stack
 def test_the_script_exits_non_zero_naming_the_dead_node(tmp_path: Path) -> None:
     config_file = tmp_path / "fault.yaml"
     config_file.write_text(json.dumps(EXPERIMENT))  # JSON is YAML

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import sys
 from pathlib import Path
 
 from ur5_smfc.core.jit import KERNEL_MODULES, warm_up
@@ -17,4 +18,7 @@ def test_every_kernel_module_is_warmed_up_at_install() -> None:
     }
     assert defining and defining == set(KERNEL_MODULES)
     took = warm_up()
-    assert set(took) == set(KERNEL_MODULES) and all(s >= 0.0 for s in took.values())
+    assert list(took) == list(KERNEL_MODULES) and all(name in sys.modules for name in took)
+    # the on-disk cache (numba's index files beside the sources) holds every module's kernels
+    cached = {p.name.split(".", 1)[0] for p in (CORE / "__pycache__").glob("*.nbi")}
+    assert {name.rsplit(".", 1)[1] for name in KERNEL_MODULES} <= cached, cached

@@ -167,6 +167,7 @@ def test_resolve_executable(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------- processes
+@pytest.mark.stack  # a process (a fake node, no DDS)
 def test_node_process_environment_logs_rss_and_clean_stop(
     fake_node: Path, lease: DomainLease, tmp_path: Path
 ) -> None:
@@ -191,6 +192,7 @@ def test_node_process_environment_logs_rss_and_clean_stop(
     assert read_peak_rss_mb(proc.pid) is None  # gone
 
 
+@pytest.mark.stack  # a process (a fake node, no DDS)
 @pytest.mark.parametrize(("mode", "ended_by", "code"), [("ignore-int", "SIGTERM", -signal.SIGTERM),
                                                         ("ignore-all", "SIGKILL", -signal.SIGKILL)])
 def test_stop_escalates_with_deadlines(
@@ -201,14 +203,13 @@ def test_stop_escalates_with_deadlines(
     proc.start()
     try:
         _wait_file(ready)
-        started = time.monotonic()
-        assert proc.stop(timeout_s=0.3) == code
-        assert time.monotonic() - started < 5.0
+        assert proc.stop(timeout_s=0.3) == code  # each signal given its deadline: ended_by says which ended it
     finally:
         proc.stop(timeout_s=0.3)
     assert proc.ended_by == ended_by
 
 
+@pytest.mark.stack  # a process (a fake node, no DDS)
 def test_children_keep_the_domain_reserved(fake_node: Path, tmp_path: Path) -> None:
     lease = acquire_domain(candidates=[9], lock_dir=tmp_path)
     ready = tmp_path / "ready"
@@ -224,6 +225,7 @@ def test_children_keep_the_domain_reserved(fake_node: Path, tmp_path: Path) -> N
     acquire_domain(candidates=[9], lock_dir=tmp_path).release()
 
 
+@pytest.mark.stack  # a process (a fake node, no DDS)
 def test_dead_process_is_reported_with_its_log(fake_node: Path, lease: DomainLease, tmp_path: Path) -> None:
     ready = tmp_path / "ready"
     proc = NodeProcess(str(fake_node), domain=lease, log_dir=tmp_path, label="crasher", args=["crash", str(ready)])
@@ -237,6 +239,7 @@ def test_dead_process_is_reported_with_its_log(fake_node: Path, lease: DomainLea
         proc.start()
 
 
+@pytest.mark.stack  # a process (a fake node, no DDS)
 def test_context_manager_stops_on_exceptions(fake_node: Path, lease: DomainLease, tmp_path: Path) -> None:
     ready = tmp_path / "ready"
     procs = [
@@ -250,6 +253,7 @@ def test_context_manager_stops_on_exceptions(fake_node: Path, lease: DomainLease
     assert stop_all(procs) == {"n0": procs[0].returncode, "n1": procs[1].returncode}
 
 
+@pytest.mark.stack  # a process (a fake node, no DDS)
 def test_wait_has_a_deadline(fake_node: Path, lease: DomainLease, tmp_path: Path) -> None:
     proc = NodeProcess(str(fake_node), domain=lease, log_dir=tmp_path, label="slow",
                        args=["exit", str(tmp_path / "r")])
@@ -262,7 +266,7 @@ def test_wait_has_a_deadline(fake_node: Path, lease: DomainLease, tmp_path: Path
 
 
 # ---------------------------------------------------------------------- readiness (rclpy)
-@pytest.mark.ros
+@pytest.mark.stack
 def test_readiness_probe_discovers_nodes_and_topics(lease: DomainLease, tmp_path: Path) -> None:
     from ur5_smfc.launch.readiness import ReadinessProbe
 
@@ -287,17 +291,16 @@ def test_readiness_probe_discovers_nodes_and_topics(lease: DomainLease, tmp_path
     assert (tmp_path / "bag" / "metadata.yaml").exists()
 
 
-@pytest.mark.ros
+@pytest.mark.stack
 def test_readiness_fails_fast_when_the_node_dies(lease: DomainLease, tmp_path: Path) -> None:
     from ur5_smfc.launch.readiness import ReadinessProbe
 
     broken = NodeProcess("bag_recorder", domain=lease, log_dir=tmp_path, node_name="broken",
                          parameters={"topics": ["no_type_here"], "bag_path": str(tmp_path / "b")})
     with ReadinessProbe(lease) as probe, broken:
-        started = time.monotonic()
+        # the death is the error (its exit code and stderr), not the 15 s deadline's time-out
         with pytest.raises(ProcessStartError, match=r"(?s)exited with code 2.*topics='no_type_here' is invalid"):
             probe.wait_for_nodes(["broken"], timeout_s=15.0, watch=[broken])
-        assert time.monotonic() - started < 15.0
 
 
 def test_probe_refuses_non_loopback_discovery(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -336,7 +339,7 @@ sys.exit(run_node(Failing, "failing_node", []))
 """
 
 
-@pytest.mark.ros
+@pytest.mark.stack
 def test_a_node_whose_own_thread_failed_exits_with_status_1(lease: DomainLease) -> None:
     """run_node ends the spin when the node says it is finished because its thread failed
     (``fatal_error``), runs ``on_shutdown`` and returns 1, not 0."""

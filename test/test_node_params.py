@@ -35,6 +35,7 @@ def test_float_comparison_of_parameter_files() -> None:
     assert _same({"a": 1}, {"a": 1.0}) and _same({"a": 1}, {"b": 1})
 
 
+@pytest.mark.stack
 def test_config_file_is_the_default_experiment(tmp_path: Path) -> None:
     out = tmp_path / "params.yaml"
     subprocess.run(
@@ -46,34 +47,7 @@ def test_config_file_is_the_default_experiment(tmp_path: Path) -> None:
     assert not differences, f"config/ur5_smfc.yaml is stale (regenerate it with scripts/node_params.py): {differences}"
 
 
-@pytest.mark.ros
-def test_nodes_started_by_hand_with_the_file_run_the_stack(tmp_path: Path) -> None:
-    """As a user would with ros2 run: five processes, one --params-file, no orchestrator.
-    The hardware starts by itself once the controller is connected and steps in lockstep."""
-    params = ROOT / "config" / "ur5_smfc.yaml"
-    with acquire_domain() as domain:
-        procs = [
-            NodeProcess(name, domain=domain, log_dir=tmp_path, params_files=[params],
-                        parameters={"bag_path": str(tmp_path / "bag")} if name == "bag_recorder" else None)
-            for name in ("bag_recorder", "smfc_controller", "ekf_ik", "trajectory_publisher", "ur5_hardware")
-        ]
-        try:
-            for p in procs:
-                p.start()
-            with ReadinessProbe(domain) as probe:
-                probe.wait_for_nodes([p.executable.name for p in procs], timeout_s=60, watch=procs)
-                steps: list[int] = []
-                from sensor_msgs.msg import JointState
-
-                probe.node.create_subscription(JointState, "/joint_states", lambda m: steps.append(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec), 100)
-                probe.spin_until(lambda: len(steps) >= 200, timeout_s=60, what="200 lockstep steps", watch=procs)
-        finally:
-            codes = stop_all(reversed(procs))
-    assert all(code == 0 for code in codes.values()), codes
-    assert sorted(steps[:200]) == steps[:200]  # in order, 1 ms apart in simulated time
-    assert (tmp_path / "bag" / "metadata.yaml").is_file()
-
-
+@pytest.mark.stack
 def test_bad_experiment_is_refused(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     bad.write_text("trajectory: {kind: paper_2, radius_m: -1.0}\n")
@@ -84,7 +58,7 @@ def test_bad_experiment_is_refused(tmp_path: Path) -> None:
     assert proc.returncode == 2 and "radius_m" in proc.stderr and not (tmp_path / "p.yaml").exists()
 
 
-@pytest.mark.ros
+@pytest.mark.stack
 def test_every_parameter_is_described_and_read_only_however_it_was_set(tmp_path: Path) -> None:
     """ros2 param describe / set, as a user would (the node's own parameter services)."""
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue

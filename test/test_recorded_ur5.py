@@ -35,6 +35,7 @@ def test_paper_set_is_about_a_fifth_of_a_millimetre_off(recorded_data_dir: Path)
     assert 1e-4 < float(np.mean(err)) < 5e-4
 
 
+@pytest.mark.stack
 def test_dynamics_comparison_script_reports_rms(recorded_data_dir: Path) -> None:
     out = subprocess.run(
         [sys.executable, str(ROOT / "scripts" / "compare_recorded_dynamics.py"), "--data", str(recorded_data_dir)],

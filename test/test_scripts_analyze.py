@@ -89,6 +89,7 @@ def experiment_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return run_dir
 
 
+@pytest.mark.stack
 def test_one_bag_end_to_end_without_rclpy(experiment_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "out"
     res = _run(experiment_dir / "bag", "--out", out, probe=True)

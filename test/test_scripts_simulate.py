@@ -40,6 +40,7 @@ def _short_config(tmp_path: Path, duration_s: float = 0.3, **changes) -> Path:
     return path
 
 
+@pytest.mark.stack
 def test_simulate_script_writes_summary_arrays_and_figures(tmp_path: Path) -> None:
     config_path = _short_config(tmp_path)
     out = tmp_path / "run"
@@ -76,6 +77,7 @@ def test_simulate_script_writes_summary_arrays_and_figures(tmp_path: Path) -> No
         assert data.startswith(PNG) and len(data) > 10_000
 
 
+@pytest.mark.stack
 def test_simulate_script_overrides_law_seed_and_duration(tmp_path: Path) -> None:
     out = tmp_path / "pd"
     proc = _run("simulate.py", "--config", DEFAULT, "--out", out, "--law", "pd", "--seed", "4",
@@ -87,6 +89,7 @@ def test_simulate_script_overrides_law_seed_and_duration(tmp_path: Path) -> None
     assert summary["outputs"]["figures"] == [] and not (out / "figures").exists()
 
 
+@pytest.mark.stack
 def test_simulate_script_refuses_the_printed_trajectory_2_before_anything_moves(tmp_path: Path) -> None:
     config_path = _short_config(tmp_path, trajectory={"radius_m": 1.0})
     out = tmp_path / "refused"
@@ -96,6 +99,7 @@ def test_simulate_script_refuses_the_printed_trajectory_2_before_anything_moves(
     assert not out.exists()
 
 
+@pytest.mark.stack
 def test_simulate_script_names_a_bad_key(tmp_path: Path) -> None:
     config_path = _short_config(tmp_path, controller={"lambda": "fifty"})
     proc = _run("simulate.py", "--config", config_path, "--out", tmp_path / "bad")
@@ -103,6 +107,7 @@ def test_simulate_script_names_a_bad_key(tmp_path: Path) -> None:
     assert "controller.lambda" in proc.stderr and str(config_path) in proc.stderr
 
 
+@pytest.mark.stack
 def test_reproduce_table3_script_on_short_trajectories(tmp_path: Path) -> None:
     out = tmp_path / "table3"
     proc = _run("reproduce_table3.py", "--out", out, "--seeds", "2", "--duration", "0.2", "--jobs", "2")

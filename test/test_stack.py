@@ -15,22 +15,23 @@ from ur5_smfc.core.simulation import simulate
 from ur5_smfc.launch.experiment_run import RunOptions
 from ur5_smfc.stack_run import run_and_analyse
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+# Tiers: the lockstep run's tests are stack tests, the real-time one a realtime test.
 
 SHORT = {"name": "short", "trajectory": {"kind": "paper_2", "radius_m": 0.1, "duration_s": 0.3}}
+SHORT_RUN = {"name": "short", "robot": {"parameter_set": "ur5_cb3"},  # the shared run's (conftest)
+             "trajectory": {"kind": "paper_2", "radius_m": 0.1, "duration_s": 0.3}}
 
 
 @pytest.fixture(scope="module")
-def lockstep_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
-    """One short lockstep run through all five nodes, shared by the tests below."""
-    out = tmp_path_factory.mktemp("lockstep")
-    summary = run_and_analyse(experiment_from_dict(SHORT), out, RunOptions(mode="lockstep"))
-    return out, summary
+def lockstep_run(short_lockstep_run: tuple[dict, Path, dict]) -> tuple[Path, dict]:
+    """The shared short lockstep run through all five nodes (conftest)."""
+    return short_lockstep_run[1], short_lockstep_run[2]
 
 
+@pytest.mark.stack
 def test_lockstep_reproduces_the_in_process_simulation(lockstep_run: tuple[Path, dict]) -> None:
     out, summary = lockstep_run
-    reference = simulate(experiment_from_dict(SHORT))
+    reference = simulate(experiment_from_dict(SHORT_RUN))
     with BagReader(out / "bag") as bag:
         states = bag.joint_states()
     assert states.position.shape == reference.q.shape == (301, 6)
@@ -43,6 +44,7 @@ def test_lockstep_reproduces_the_in_process_simulation(lockstep_run: tuple[Path,
     assert json.loads((out / "summary.json").read_text())["E_p"] == summary["E_p"]
 
 
+@pytest.mark.stack
 def test_five_separate_processes_exit_cleanly(lockstep_run: tuple[Path, dict]) -> None:
     _, summary = lockstep_run
     assert set(summary["pids"]) == {"bag_recorder", "ur5_hardware", "smfc_controller", "ekf_ik", "trajectory_publisher"}
@@ -54,6 +56,7 @@ def test_five_separate_processes_exit_cleanly(lockstep_run: tuple[Path, dict]) -
     assert summary["failure"] is None
 
 
+@pytest.mark.stack
 def test_bag_holds_every_message_and_opens_with_both_readers(lockstep_run: tuple[Path, dict]) -> None:
     out, summary = lockstep_run
     from mcap.reader import make_reader
@@ -90,19 +93,22 @@ def test_bag_holds_every_message_and_opens_with_both_readers(lockstep_run: tuple
     assert summary["metrics"]["completeness"] == completeness  # the report's table says the same
 
 
+@pytest.mark.realtime
 def test_realtime_run_reports_timing_next_to_a_baseline(tmp_path: Path) -> None:
     config = experiment_from_dict({**SHORT, "trajectory": {**SHORT["trajectory"], "duration_s": 0.5}})
     summary = run_and_analyse(config, tmp_path, RunOptions(mode="realtime"))
     timing = summary["command_timing"]
-    assert 0.0 <= timing["late_or_missing_fraction"] <= 1.0
+    hw = {k: int(v) for k, v in summary["hardware_final"].items() if v.lstrip("-").isdigit()}
+    assert timing["late_commands"] == hw["late_commands"] and timing["missing_commands"] == hw["missing_commands"]
+    assert timing["late_or_missing_fraction"] == (hw["late_commands"] + hw["missing_commands"]) / summary["steps_planned"]
     assert timing["latency_p50_us"] > 0 and timing["latency_p99_us"] >= timing["latency_p50_us"]
     baseline = summary["baseline_sleep_loop"]
-    assert baseline["periods"] == 500 and 0.0 <= baseline["missed_fraction"] <= 1.0
+    assert baseline["periods"] == 500 and baseline["missed_fraction"] == baseline["missed_periods"] / 500
+    assert baseline["max_wake_delay_us"] >= baseline["wake_delay_p99_us"] >= baseline["wake_delay_p50_us"] > 0
     assert summary["metrics"]["steps"]["samples"] > 0  # steps without a command are not joined
     assert timing["controller_answer_p50_us"] > 0 and timing["controller_state_delay_p50_us"] > 0
     assert timing["ratio_to_baseline"] is not None
     # every period is accounted for once: answered in time, late, or missing (held)
-    hw = {k: int(v) for k, v in summary["hardware_final"].items() if v.lstrip("-").isdigit()}
     accounted = hw["answered_in_time"] + hw["late_commands"] + hw["missing_commands"]
     assert accounted == hw["steps"], hw
     assert hw["overrun_periods"] <= hw["missing_commands"]
@@ -112,7 +118,7 @@ def test_realtime_run_reports_timing_next_to_a_baseline(tmp_path: Path) -> None:
         # in its own windows, before and after the run (the stack's FIFO threads would disturb it beside them)
         assert fifo["before"]["periods"] == fifo["after"]["periods"] == 500 and fifo["periods"] == 1000
         assert fifo["missed_periods"] == fifo["before"]["missed_periods"] + fifo["after"]["missed_periods"]
-        assert 0.0 <= fifo["missed_fraction"] <= 1.0
+        assert fifo["missed_fraction"] == fifo["missed_periods"] / 1000
         assert timing["ratio_to_fifo_baseline"] is not None
     assert summary["cpu_latency_request"]["max_latency_us"] == 0
     # the bag's account: the states the hardware published, the commands the controller did
@@ -121,6 +127,7 @@ def test_realtime_run_reports_timing_next_to_a_baseline(tmp_path: Path) -> None:
         assert completeness[topic]["exact"] and completeness[topic]["missing"] == 0, (topic, completeness[topic])
 
 
+@pytest.mark.stack
 def test_printed_trajectory_2_is_refused_before_anything_starts(tmp_path: Path) -> None:
     config = experiment_from_dict({"trajectory": {"kind": "paper_2", "radius_m": 1.0, "duration_s": 1.0}})
     with pytest.raises(InfeasibleTrajectoryError, match="out of reach"):

@@ -13,26 +13,24 @@ from mcap_ros2.decoder import DecoderFactory
 
 from ur5_smfc.bag.qos import ROBOT_DESCRIPTION_QOS, TF_QOS, TF_STATIC_QOS
 from ur5_smfc.bag.reader import BagReader
-from ur5_smfc.core.experiment import experiment_from_dict
 from ur5_smfc.core.model import Ur5Model
 from ur5_smfc.core.robot import robot_parameters
 from ur5_smfc.core.rotations import quaternion_to_matrix
 from ur5_smfc.core.urdf import BASE_FRAME, BASE_LINK, TOOL0_LINK, urdf_from_parameters
-from ur5_smfc.launch.experiment_run import RunOptions, run_experiment
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = pytest.mark.stack
 
-# Another parameter set than the default's, so that the URDF is seen to follow the experiment.
+# The shared run's parameter set (conftest.SHORT_RUN): another than the default's, so that the
+# URDF is seen to follow the experiment.
 SET = "ur5_cb3"
-SHORT = {"name": "short", "robot": {"parameter_set": SET},
-         "trajectory": {"kind": "paper_2", "radius_m": 0.1, "duration_s": 0.3}}
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    """One short lockstep run through the five nodes, its bag decoded by Foxglove's decoder."""
-    out = tmp_path_factory.mktemp("contents")
-    summary = run_experiment(experiment_from_dict(SHORT), out, RunOptions(mode="lockstep"))
+def run(short_lockstep_run: tuple[dict, Path, dict]) -> dict[str, Any]:
+    """The shared short lockstep run through the five nodes (conftest), its bag decoded by
+    Foxglove's decoder."""
+    config, out, summary = short_lockstep_run
+    assert config["robot"]["parameter_set"] == SET
     decoded: dict[str, list[tuple[Any, Any]]] = {}
     with open(next((out / "bag").glob("*.mcap")), "rb") as f:
         reader = make_reader(f, decoder_factories=[DecoderFactory()])

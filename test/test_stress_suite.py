@@ -54,6 +54,7 @@ def _probe(tmp_path: Path, args: list[str], spin_s: float) -> tuple[subprocess.C
     (["--pattern", "stall", "--burst-ms", "200"], 5.0, 0.15),  # the first burst comes 1 to 4 s in
     (["--pattern", "steal", "--busy-ms", "4", "--period-ms", "10"], 1.0, 0.003),
 ], ids=["stall", "steal"])
+@pytest.mark.realtime
 def test_the_burners_take_the_cores_and_end_with_the_tests(tmp_path: Path, args: list[str], spin_s: float,
                                                             least_gap_s: float) -> None:
     out, gap_s = _probe(tmp_path, args, spin_s)
@@ -65,6 +66,7 @@ def test_the_burners_take_the_cores_and_end_with_the_tests(tmp_path: Path, args:
         assert not cmdline.exists() or b"multiprocessing" not in cmdline.read_bytes(), pid
 
 
+@pytest.mark.realtime  # beside burners at SCHED_FIFO 99
 def test_a_failing_test_fails_the_run(tmp_path: Path) -> None:
     test = tmp_path / "test_fails.py"
     test.write_text("def test_fails():\n    assert False\n")
@@ -81,6 +83,7 @@ def test_a_failing_test_fails_the_run(tmp_path: Path) -> None:
     (["--pattern", "steal", "--busy-ms", "10", "--period-ms", "10"], "--busy-ms=10 is invalid"),
     (["--pattern", "steal", "--period-ms", "0"], "--period-ms=0 is invalid"),
 ], ids=["pattern", "missing", "burst", "busy", "period"])
+@pytest.mark.stack
 def test_bad_values_are_refused_before_any_burner_starts(args: list[str], message: str) -> None:
     out = _run([*args, "--", "-q", "test/test_rotations.py"], timeout_s=30)
     assert out.returncode == 2 and message in out.stderr, out.stderr

@@ -103,7 +103,7 @@ def test_engine_options_are_checked() -> None:
         EngineOptions(window_per_thread=0)
 
 
-@pytest.mark.slow
+@pytest.mark.stack
 def test_local_cluster_gives_the_in_process_results(smoke_runs, local_records, tmp_path: Path) -> None:
     sockets: set[tuple[int, str, int]] = set()
     outcome = execute(smoke_runs, RunStore(tmp_path), EngineOptions(workers=2),
@@ -115,7 +115,7 @@ def test_local_cluster_gives_the_in_process_results(smoke_runs, local_records, t
     assert _results(outcome.records) == _results(local_records)
 
 
-@pytest.mark.slow
+@pytest.mark.stack
 def test_an_existing_cluster_on_loopback_gives_the_same_results(smoke_runs, local_records, tmp_path: Path,
                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     from distributed import Client

@@ -115,6 +115,7 @@ def test_run_identity_follows_the_experiment_not_its_name(tmp_path: Path) -> Non
     assert changed.run_id != run.run_id
 
 
+@pytest.mark.stack
 def test_the_plan_is_the_same_in_another_process_with_another_hash_seed() -> None:
     code = ("import json, sys; from ur5_smfc.sweep.spec import load_sweep; from ur5_smfc.sweep.plan import plan_runs; "
             "runs = plan_runs(load_sweep(sys.argv[1])); "

@@ -35,6 +35,7 @@ def _sweep(argv: list[str], timeout_s: float = 300) -> subprocess.CompletedProce
                           cwd=ROOT)
 
 
+@pytest.mark.stack
 def test_a_bad_sweep_file_exits_2_before_anything_runs(tmp_path: Path) -> None:
     bad = tmp_path / "bad.yaml"
     raw = yaml.safe_load(SMOKE.read_text())
@@ -52,6 +53,7 @@ def test_a_bad_sweep_file_exits_2_before_anything_runs(tmp_path: Path) -> None:
     assert not out.exists()
 
 
+@pytest.mark.stack
 def test_dry_run_lists_the_plan_and_writes_nothing(tmp_path: Path) -> None:
     done = _sweep(["--config", str(SMOKE), "--out", str(tmp_path / "out"), "--dry-run"])
     assert done.returncode == 0, done.stderr
@@ -60,6 +62,7 @@ def test_dry_run_lists_the_plan_and_writes_nothing(tmp_path: Path) -> None:
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.stack
 def test_report_and_replay_files_reproduce_the_runs(tmp_path: Path) -> None:
     out = tmp_path / "out"
     done = _sweep(["--config", str(SMOKE), "--out", str(out), "--workers", "0", "--quiet"])
@@ -84,20 +87,20 @@ def _records(directory: Path) -> list[dict]:
     return [json.loads(p.read_text()) for p in sorted((directory / "runs").glob("*.json"))]
 
 
-RUNS = 80  # the SIGINT sweep's: 2 laws x 40 points
+RUNS = 24  # the SIGINT sweep's: 2 laws x 12 points
 
 
-@pytest.mark.slow
+@pytest.mark.stack
 def test_sigint_halfway_then_resume(tmp_path: Path) -> None:
-    # 80 runs of 2 s (about 0.1 s each with the compiled step, 4 s for the sweep on two
-    # workers): the SIGINT after the sixth record lands mid-sweep (40 runs of 0.2 s, and
-    # once 120 of 0.5 s, were all finished first on an idle machine)
+    # 24 runs of 1 s; once six are recorded the cluster's processes are frozen (SIGSTOP), the
+    # SIGINT sent, then they go on (SIGCONT): at most the runs already under way can finish
+    # after the sixth record, so the signal lands mid-sweep however fast the machine is.
     sweep = tmp_path / "sigint.yaml"
     sweep.write_text(yaml.safe_dump({
-        "name": "sigint", "base": str(EXPERIMENTS / "default.yaml"), "duration_s": 2.0,
+        "name": "sigint", "base": str(EXPERIMENTS / "default.yaml"), "duration_s": 1.0,
         "laws": {"smfc": str(EXPERIMENTS / "default.yaml"), "pd": str(EXPERIMENTS / "pd.yaml")},
         "axes": {"law": ["smfc", "pd"], "payload_kg": {"low": 0.0, "high": 5.0}},
-        "sampling": {"method": "latin_hypercube", "samples": 40, "seed": 1}}))
+        "sampling": {"method": "latin_hypercube", "samples": RUNS // 2, "seed": 1}}))
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, str(SCRIPT), "--config", str(sweep), "--out", str(out), "--workers", "2",
                              "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
@@ -108,7 +111,11 @@ def test_sigint_halfway_then_resume(tmp_path: Path) -> None:
             assert time.monotonic() < deadline, "no runs recorded in 180 s"
             time.sleep(0.05)
         children = psutil.Process(proc.pid).children(recursive=True)
+        for child in children:
+            child.suspend()
         os.kill(proc.pid, signal.SIGINT)
+        for child in children:
+            child.resume()
         stdout, stderr = proc.communicate(timeout=90)
     finally:
         if proc.poll() is None:

@@ -148,6 +148,7 @@ def test_real_arm_runs_in_process() -> None:
 # ------------------------------------------------------------------ the script
 
 
+@pytest.mark.stack
 def test_script_help_and_missing_data(tmp_path: Path) -> None:
     proc = _run("--help")
     assert proc.returncode == 0 and "--data" in proc.stdout and "ur5_identified.yaml" in proc.stdout
@@ -157,6 +158,7 @@ def test_script_help_and_missing_data(tmp_path: Path) -> None:
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.stack
 def test_script_names_a_malformed_log(tmp_path: Path, recorded_data_dir: Path) -> None:
     for directory in movement_dirs(recorded_data_dir):
         copy = tmp_path / "data" / directory.name
@@ -177,6 +179,7 @@ def identified_report(tmp_path_factory: pytest.TempPathFactory, recorded_data_di
     return out, json.loads((out / "report.json").read_text())
 
 
+@pytest.mark.stack
 def test_script_reproduces_the_shipped_set(identified_report: tuple[Path, dict]) -> None:
     out, report = identified_report
     assert report["shipped_set_matches_fit"]["armature_max_abs_difference_kgm2"] < 1e-3
@@ -193,6 +196,7 @@ def test_script_reproduces_the_shipped_set(identified_report: tuple[Path, dict])
         assert "k =" in reason and "Kufieta" in reason, (joint, reason)
 
 
+@pytest.mark.stack
 def test_script_cross_validation_improves_every_joint(identified_report: tuple[Path, dict]) -> None:
     _, report = identified_report
     folds = report["cross_validation"]
@@ -204,6 +208,7 @@ def test_script_cross_validation_improves_every_joint(identified_report: tuple[P
         assert lo < joint["torque_constant_nm_a"] < hi
 
 
+@pytest.mark.stack
 def test_script_writes_report_and_figures(identified_report: tuple[Path, dict]) -> None:
     out, report = identified_report
     md = (out / "report.md").read_text()
@@ -234,7 +239,7 @@ def test_the_public_check_on_the_recorded_movements(recorded_data_dir: Path) -> 
 # ------------------------------------------------------------------ the hardware node
 
 
-@pytest.mark.ros
+@pytest.mark.stack
 def test_the_hardware_node_selects_the_set(tmp_path: Path) -> None:
     import time
 
@@ -260,6 +265,7 @@ def test_the_hardware_node_selects_the_set(tmp_path: Path) -> None:
     assert "ur5_identified" in text
 
 
+@pytest.mark.stack
 def test_reproduce_table3_runs_the_real_arm_files(tmp_path: Path) -> None:
     out = tmp_path / "real_arm"
     files = {k: EXPERIMENTS / f for k, f in (("smfc", "real_arm.yaml"), ("smc", "real_arm_smc.yaml"),

@@ -22,7 +22,6 @@ import math
 import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -43,6 +42,7 @@ from ur5_smfc.launch.environment import DDS_TRANSPORTS, TRANSPORT_VARIABLE, acqu
 from ur5_smfc.launch.errors import ProcessStartError
 from ur5_smfc.launch.process import NodeProcess, write_params_file
 from ur5_smfc.launch.readiness import ReadinessProbe
+from ur5_smfc.launch.sleep_loop import start_sleep_loop
 
 __all__ = [
     "NODES",
@@ -248,36 +248,6 @@ def by_hand_parameters(
     return {"/**": {k: _ros_value(v) for k, v in shared.items() if v != {}}}
 
 
-def _baseline_loop(duration_s: float, dt_s: float, priority: int | None, cpus: set[int] | None) -> subprocess.Popen[str]:
-    """Start a bare Python loop that sleeps to each 1 kHz deadline and counts misses, with
-    the scheduling of the hardware node (SCHED_FIFO ``priority``, ``cpus``), so that it
-    meets the machine as the control loop does: the stalls of the machine, and the stack's
-    own load at the loop's priority, but not the normal-priority load the loop outranks."""
-    code = (
-        "import time, json, sys\n"
-        f"dt={dt_s!r}; n=int({duration_s!r}/dt)\n"
-        "t0=time.perf_counter(); missed=0; late=[]\n"
-        "for k in range(1, n+1):\n"
-        "    target=t0+k*dt\n"
-        "    now=time.perf_counter()\n"
-        "    if target>now: time.sleep(target-now)\n"
-        "    wake=time.perf_counter(); delay=wake-target; late.append(delay)\n"
-        "    if delay>dt: missed+=1\n"
-        "late.sort()\n"
-        "print(json.dumps({'periods': n, 'missed_periods': missed, 'missed_fraction': missed/n,"
-        " 'wake_delay_p50_us': late[n//2]*1e6, 'wake_delay_p99_us': late[int(n*0.99)]*1e6}))\n"
-    )
-    process = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-    try:  # before the interpreter is up (it starts no thread), as NodeProcess does
-        if cpus:
-            os.sched_setaffinity(process.pid, cpus)
-        if priority is not None:
-            os.sched_setscheduler(process.pid, os.SCHED_FIFO, os.sched_param(priority))
-    except OSError:  # refused (no CAP_SYS_NICE): the loop's nodes were refused it too
-        pass
-    return process
-
-
 #: Longest window [s] of the SCHED_FIFO sleep loop before and after a real-time run.
 FIFO_BASELINE_WINDOW_S = 5.0
 
@@ -285,7 +255,7 @@ FIFO_BASELINE_WINDOW_S = 5.0
 def _fifo_window(duration_s: float, dt_s: float, priority: int, cpus: set[int] | None) -> dict[str, Any]:
     """The FIFO sleep loop alone for ``duration_s`` [s] (the run's length, at most
     :data:`FIFO_BASELINE_WINDOW_S`): its figures, or ``{"error": ...}``."""
-    loop = _baseline_loop(min(duration_s, FIFO_BASELINE_WINDOW_S), dt_s, priority, cpus)
+    loop = start_sleep_loop(min(duration_s, FIFO_BASELINE_WINDOW_S), dt_s, priority, cpus)
     try:
         text, _ = loop.communicate(timeout=FIFO_BASELINE_WINDOW_S + 30)
         return json.loads(text) if text else {"error": f"the loop exited with status {loop.returncode}"}
@@ -596,7 +566,7 @@ def run_experiment(
                     "stack_matched": time.monotonic() - first,  # first process start to every endpoint matched
                 }
                 if realtime:  # the bare loop shares the machine with the run (the FIFO one: before and after)
-                    baselines["baseline_sleep_loop"] = _baseline_loop(config.duration_s, config.dt_s, None, None)
+                    baselines["baseline_sleep_loop"] = start_sleep_loop(config.duration_s, config.dt_s, None, None)
                 start_client = _start_service(probe, options.ready_timeout_s, processes)
                 during = "the run"  # from the request on, the arm may be moving
                 _start_time(probe, start_client, options.ready_timeout_s, processes)
