@@ -207,7 +207,7 @@ def test_the_node_tracks_holds_a_stale_state_and_rejects_bad_inputs(rig: Rig) ->
     rig.probe.spin_for(0.1)
     assert not any(s in rig.commands for s in bad_stamps)
     log = rig.process.stderr_path.read_text()
-    assert "joint state rejected: non-finite values" in log
+    assert "joint state rejected: position has non-finite values at joints [0]" in log
     assert "joint state rejected: unknown joint names ['gripper_joint']" in log
     assert "goal rejected: positions of points [0] are not finite" in log
 

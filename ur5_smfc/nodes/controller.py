@@ -36,12 +36,13 @@ from ur5_smfc.core.joint_reference import InvalidGoalError
 from ur5_smfc.core.model import Ur5Model
 from ur5_smfc.core.robot import JOINT_NAMES
 from ur5_smfc.core.timing import DurationStats, check_period_s
-from ur5_smfc.nodes.conversions import effort_command_message, goal_from_message, joint_state_arrays
+from ur5_smfc.nodes.conversions import effort_command_message, goal_from_message
 from ur5_smfc.nodes.diagnostics import (  # noqa: I001
     OK, WARN, CountedPublisher, Status, connection_status, diagnostic_array, final_report, report_events, timing_values,
 )
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare_parameters, help_text, node_sections
 from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, REFERENCE_QOS, stream_qos, stream_writer_qos
+from ur5_smfc.nodes.state_codec import JointStateCodec
 from ur5_smfc.nodes.runtime import diagnostics_timer, run_node, wall_timer
 from ur5_smfc.nodes.settings import CONTROLLER, LAWS, SUMMARIES
 
@@ -74,7 +75,9 @@ class SmfcControllerNode(Node):
         qos = stream_qos(self.lockstep)
         self.pub = CountedPublisher(self.create_publisher(JointState, "effort_command", stream_writer_qos(self.lockstep)))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
-        self.sub_state = self.create_subscription(JointState, "joint_states", self._on_state, qos)
+        # the 1 kHz path as serialized CDR (docs/nodes.md): raw states in, command bytes out
+        self.codec = JointStateCodec(JOINT_NAMES)
+        self.sub_state = self.create_subscription(JointState, "joint_states", self._on_state, qos, raw=True)
         self.sub_reference = self.create_subscription(JointTrajectory, "joint_reference", self._on_goal, REFERENCE_QOS)
         diagnostics_timer(self, v["diagnostics_period_s"], self._periodic_diagnostics)
         wall_timer(self, 0.05, self._tick)
@@ -101,11 +104,11 @@ class SmfcControllerNode(Node):
         stamps' system time in real time (the age of a state)."""
         return time.monotonic_ns() if self.lockstep else self.get_clock().now().nanoseconds
 
-    def _on_state(self, msg: JointState) -> None:
+    def _on_state(self, data: bytes) -> None:
         self._received_at = time.perf_counter()
         try:
-            stamp, q, qd = joint_state_arrays(msg)
-        except InvalidCommandError as err:
+            stamp, q, qd = self.codec.decode_state(data)
+        except InvalidCommandError as err:  # malformed bytes, names, lengths, non-finite values
             self._rejected("joint state", str(err))
             return
         now = self._now_ns()
@@ -136,7 +139,11 @@ class SmfcControllerNode(Node):
 
     def _publish(self, commands: list[Command]) -> None:
         for command in commands:
-            self.pub.publish(effort_command_message(command.stamp_ns, command.torque_nm, out=self._command_msg))
+            try:
+                data: bytes | JointState = self.codec.encode_effort(command.stamp_ns, command.torque_nm)
+            except ValueError:  # a non-finite torque: sent as it is, for the hardware to refuse and count
+                data = effort_command_message(command.stamp_ns, command.torque_nm, out=self._command_msg)
+            self.pub.publish(data)
         if commands:
             self.answer_stats.add(time.perf_counter() - self._received_at)
             self.box.update()  # the adaptation, after the command is out

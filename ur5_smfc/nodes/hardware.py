@@ -35,8 +35,7 @@ from ur5_smfc.core.robot import JOINT_NAMES, robot_from_config
 from ur5_smfc.core.markers import PathTrace, tcp_markers
 from ur5_smfc.core.urdf import urdf_from_parameters
 from ur5_smfc.core.timing import DurationStats, check_period_s
-from ur5_smfc.nodes.conversions import (effort_from_message, joint_state_message, marker_array_message,  # noqa: I001
-                                        ns_to_stamp, path_message, pose_message, stamp_to_ns)
+from ur5_smfc.nodes.conversions import marker_array_message, path_message, pose_message
 from ur5_smfc.nodes.diagnostics import (LEVELS, OK, CountedPublisher, Status, connection_status,  # noqa: I001
                                         diagnostic_array, final_report, report_events, timing_values)
 from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare_parameters, help_text, node_sections
@@ -44,6 +43,7 @@ from ur5_smfc.nodes.qos import (DIAGNOSTICS_QOS, MARKER_QOS, ROBOT_DESCRIPTION_Q
                                 TCP_POSE_QOS, stream_qos, stream_writer_qos)
 from ur5_smfc.nodes.runtime import diagnostics_timer, run_node, wall_timer
 from ur5_smfc.nodes.settings import HARDWARE, SUMMARIES
+from ur5_smfc.nodes.state_codec import JointStateCodec
 
 __all__ = ["Ur5HardwareNode", "main"]
 
@@ -79,7 +79,9 @@ class Ur5HardwareNode(Node):
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, "/tcp_markers", MARKER_QOS)  # the actual TCP path
         self.create_publisher(String, "/robot_description", ROBOT_DESCRIPTION_QOS).publish(String(data=urdf_from_parameters(params)))
-        self.sub_effort = self.create_subscription(JointState, "effort_command", self._on_effort, qos)
+        # the 1 kHz path as serialized CDR (docs/nodes.md): state and /clock bytes out, raw commands in
+        self.codec = JointStateCodec(JOINT_NAMES)
+        self.sub_effort = self.create_subscription(JointState, "effort_command", self._on_effort, qos, raw=True)
         self.sub_forward = self.create_subscription(Float64MultiArray, "forward_effort_controller/commands", self._on_forward, qos)
         for name, action in (("start", self._start), ("stop", self._stop_arm), ("reset", self._reset_arm)):
             self.create_service(Trigger, f"~/{name}", self._service(action))
@@ -87,7 +89,6 @@ class Ur5HardwareNode(Node):
         self._tcp: tuple[list[int], list[np.ndarray]] = ([], [])
         self._path, self._path_published = PathTrace(), 0  # the moving TCP for the live marker; points last sent
         wall_timer(self, 0.1, self._publish_markers)
-        self._state_msg = JointState(name=list(JOINT_NAMES))  # reused each period
         self._warned: set[str] = set()  # warnings logged since the last periodic report
         self.call_stats = DurationStats()  # command callback to the next state published [s]
         self._autostart_timer = wall_timer(self, 0.2, self._autostart_once) if self.autostart else None
@@ -168,13 +169,13 @@ class Ur5HardwareNode(Node):
     def _reset_arm(self) -> tuple[bool, str]:
         return True, self.arm.reset(time.monotonic_ns())
 
-    def _on_effort(self, msg: JointState) -> None:
+    def _on_effort(self, data: bytes) -> None:
         t0 = time.perf_counter()
         with self._lock:
             try:
-                stamp_ns, tau = effort_from_message(msg, JOINT_NAMES)
-            except InvalidCommandError as err:
-                return self._emit(self.arm.reject(stamp_to_ns(msg.header.stamp), str(err), time.monotonic_ns()))
+                stamp_ns, tau = self.codec.decode_effort(data)
+            except InvalidCommandError as err:  # malformed bytes, names, lengths, non-finite values
+                return self._emit(self.arm.reject(self.codec.stamp_of(data), str(err), time.monotonic_ns()))
             self._emit(self.arm.on_command(stamp_ns, tau, time.monotonic_ns()), t0)
 
     def _on_forward(self, msg: Float64MultiArray) -> None:
@@ -186,10 +187,9 @@ class Ur5HardwareNode(Node):
         if state is not None:
             if t0 is not None:
                 self.call_stats.add(time.perf_counter() - t0)
-            self.pub_state.publish(joint_state_message(state.stamp_ns, state.q, state.qd, state.effort_nm,
-                                                          out=self._state_msg))
+            self.pub_state.publish(self.codec.encode_state(state.stamp_ns, state.q, state.qd, state.effort_nm))
             if self.pub_clock is not None and state.step % self.clock_every == 0:
-                self.pub_clock.publish(Clock(clock=ns_to_stamp(state.stamp_ns)))
+                self.pub_clock.publish(self.codec.encode_clock(state.stamp_ns))
             if self.publish_tcp:
                 self._add_tcp(state.stamp_ns, self.model.forward_kinematics(state.q))
         if self.arm.events:
