@@ -49,7 +49,7 @@ def test_final_reports_give_exact_counts_and_the_missing_messages() -> None:
     assert not summary["complete"] and summary["exact"]
     assert summary["topics"]["/effort_command"] == {
         "published": 2501, "recorded": 2501, "missing": 0, "fraction": 1.0, "exact": True,
-        "publishers": ["smfc_controller"], "lost_reported": 0,
+        "publishers": ["smfc_controller"], "lost_reported": 0, "best_effort": False,
     }
 
 
@@ -117,3 +117,22 @@ def test_a_written_bag_is_accounted_for_when_read_back(tmp_path: Path) -> None:
                                                                               "final": "true"})]))
     account = bag_completeness(bag)["/joint_states"]
     assert (account.published, account.recorded, account.missing, account.exact) == (40, 39, 1, True)
+
+
+def test_a_best_effort_topics_losses_leave_the_bag_complete_and_are_still_counted() -> None:
+    # the recorder says which topics it took best effort (the clock QoS): their losses are the QoS's
+    diagnostics = {
+        "ur5_hardware: connections": _series("ur5_hardware: connections", [
+            {"published /joint_states": "300", "published /clock": "30", "final": "true"}]),
+        "bag_recorder: recording": _series("bag_recorder: recording", [
+            {"recorded /clock": "26", "lost /clock": "4", "best_effort /clock": "true", "recorded /joint_states": "300"}]),
+    }
+    accounts = topic_completeness({"/joint_states": 300, "/clock": 26}, diagnostics)
+    clock = accounts["/clock"]
+    assert (clock.best_effort, clock.missing, clock.lost_reported) == (True, 4, 4)
+    assert not accounts["/joint_states"].best_effort
+    summary = completeness_summary(accounts)
+    assert summary["complete"] and summary["exact"] and summary["topics"]["/clock"]["missing"] == 4
+    # the same loss on a topic taken reliably makes the bag incomplete
+    reliable = topic_completeness({"/joint_states": 296, "/clock": 30}, diagnostics)
+    assert not completeness_summary(reliable)["complete"]

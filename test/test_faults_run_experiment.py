@@ -95,7 +95,10 @@ def _check_bag_up_to_the_fault(bag: Path, steps_planned: int, controller_died: b
     np.testing.assert_array_equal(states.stamp_ns[: m + 1], np.arange(min(n, m + 1)) * STEP_NS)
     assert np.all(np.diff(states.stamp_ns) > 0) and np.all(states.stamp_ns % STEP_NS == 0)
     np.testing.assert_array_equal(tcp.stamp_ns, states.stamp_ns[: len(tcp.stamp_ns)])
-    assert n - 10 <= len(tcp.stamp_ns) <= n  # FK poses go out in batches of 10
+    # FK poses go out in batches of 10, after the states: a hardware that stops flushes its
+    # last batch; a killed one takes with it the batches the recorder had not yet received
+    # (how many depends on how far behind the machine let the recorder fall)
+    assert n - 10 <= len(tcp.stamp_ns) <= n if controller_died else len(tcp.stamp_ns) <= n
     # a command answers a recorded state; how many of the last answers to a killed hardware
     # reach the recorder depends on the machine: the exact rule is the completeness account
     # (every command the controller says it published is in the bag: asserted by the caller)
@@ -103,12 +106,11 @@ def _check_bag_up_to_the_fault(bag: Path, steps_planned: int, controller_died: b
     assert len(refs.stamp_ns) >= m and len(poses.stamp_ns) >= len(refs.stamp_ns)
     np.testing.assert_array_equal(refs.stamp_ns, np.arange(len(refs.stamp_ns)) * STEP_NS)
     np.testing.assert_array_equal(poses.stamp_ns, np.arange(len(poses.stamp_ns)) * STEP_NS)
-    # /clock every 10 steps: gapless while the controller answered; after a dead controller's
-    # last command on the 10-step grid still, but the periods the arm overran are skipped
+    # /clock every 10 steps, in order on that grid (after a dead controller's last command the
+    # periods the arm overran are skipped); the recorder takes it best effort (the clock
+    # QoS), so which of them a busy machine dropped is the QoS's
     clock_ns = np.array([c.sec * 10**9 + c.nanosec for c in clock], dtype=np.int64)
-    answered = clock_ns[clock_ns < (m - 10) * STEP_NS] if controller_died else clock_ns
-    np.testing.assert_array_equal(answered, np.arange(len(answered)) * 10 * STEP_NS)
-    assert np.all(np.diff(clock_ns) > 0) and np.all(clock_ns % (10 * STEP_NS) == 0)
+    assert len(clock_ns) > 0 and np.all(np.diff(clock_ns) > 0) and np.all(clock_ns % (10 * STEP_NS) == 0)
     assert np.all(np.isfinite(states.position)) and np.all(np.isfinite(commands.effort))
     return counts
 

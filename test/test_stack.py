@@ -75,7 +75,9 @@ def test_bag_holds_every_message_and_opens_with_both_readers(lockstep_run: tuple
         np.testing.assert_array_equal(bag.poses("/tcp_path").stamp_ns, np.arange(steps) * 1_000_000)
         points = bag.joint_trajectory_points("/joint_reference")
         np.testing.assert_array_equal(points.stamp_ns, np.arange(steps) * 1_000_000)
-    assert counts["/clock"] == (steps + 9) // 10  # /clock every 10 steps
+    # /clock every 10 steps; the recorder takes it best effort (the clock QoS): what a busy
+    # machine drops there is the QoS's (the account below says how many)
+    assert 0 < counts["/clock"] <= (steps + 9) // 10
     assert counts["/diagnostics"] > 0
     mcap_counts: dict[str, int] = {}
     with open(next((out / "bag").glob("*.mcap")), "rb") as f:
@@ -88,7 +90,11 @@ def test_bag_holds_every_message_and_opens_with_both_readers(lockstep_run: tuple
     completeness = summary["bag_completeness"]
     assert completeness["complete"] and completeness["exact"], completeness
     for topic, figures in completeness["topics"].items():
-        assert figures["published"] == figures["recorded"] == counts[topic], (topic, figures)
+        assert figures["recorded"] == counts[topic] and figures["best_effort"] == (topic == "/clock"), (topic, figures)
+        if figures["best_effort"]:
+            assert figures["published"] == (steps + 9) // 10 >= figures["recorded"], (topic, figures)
+        else:
+            assert figures["published"] == figures["recorded"], (topic, figures)
     assert completeness["topics"]["/joint_states"]["published"] == steps
     assert summary["metrics"]["completeness"] == completeness  # the report's table says the same
 

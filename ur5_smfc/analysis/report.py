@@ -56,12 +56,18 @@ def _completeness_lines(completeness: Mapping[str, Any] | None) -> list[str]:
     exact = ("every count is a node's final one" if completeness["exact"] else
              "some node did not report at its end (killed?): its count is a lower bound")
     lines = [f"The bag is {verdict}; {exact}.", ""]
-    return lines + _table(
+    topics = completeness["topics"]
+    lines += _table(
         ["topic", "published", "recorded", "missing", "recorded [%]", "final count", "lost (DDS)"],
-        [[f"`{t}`", str(a["published"]), str(a["recorded"]), str(a["missing"]),
-          format_value(100 * a["fraction"], digits=6), "yes" if a["exact"] else "no", str(a["lost_reported"])]
-         for t, a in completeness["topics"].items()],
-    ) + [""]
+        [[f"`{t}`" + (" (best effort)" if a.get("best_effort") else ""), str(a["published"]), str(a["recorded"]),
+          str(a["missing"]), format_value(100 * a["fraction"], digits=6), "yes" if a["exact"] else "no",
+          str(a["lost_reported"])]
+         for t, a in topics.items()],
+    )
+    if any(a.get("best_effort") for a in topics.values()):
+        lines += ["", "A topic the recorder subscribed best effort (the clock QoS) may lose messages on a busy "
+                  "machine without making the bag incomplete."]
+    return lines + [""]
 
 
 def run_report(

@@ -21,6 +21,7 @@ __all__ = ["TopicCompleteness", "topic_completeness", "bag_completeness", "compl
 
 _PUBLISHED = "published "
 _LOST = "lost "
+_BEST_EFFORT = "best_effort "
 RECORDER_STATUS = "bag_recorder: recording"
 
 
@@ -35,6 +36,9 @@ class TopicCompleteness:
         exact: every publisher's count is its final one (else ``published`` is a lower bound).
         publishers: the nodes that reported a count.
         lost_reported: messages the recorder was told by DDS it lost (its last report; 0 without one).
+        best_effort: the recorder subscribed the topic best effort (as the standard clock
+            QoS asks): what a busy machine drops there is the QoS's, so it does not make the
+            bag incomplete (its figures still say how many are missing).
     """
 
     topic: str
@@ -43,6 +47,7 @@ class TopicCompleteness:
     exact: bool
     publishers: tuple[str, ...]
     lost_reported: int = 0
+    best_effort: bool = False
 
     @property
     def missing(self) -> int:
@@ -60,7 +65,7 @@ class TopicCompleteness:
         return {
             "published": self.published, "recorded": self.recorded, "missing": self.missing,
             "fraction": self.fraction, "exact": self.exact, "publishers": list(self.publishers),
-            "lost_reported": self.lost_reported,
+            "lost_reported": self.lost_reported, "best_effort": self.best_effort,
         }
 
 
@@ -93,10 +98,13 @@ def topic_completeness(
             if key.startswith(_PUBLISHED) and value.isdigit():
                 counts.setdefault(key[len(_PUBLISHED):], []).append((node, int(value), bool(finals)))
     lost: dict[str, int] = {}
+    best_effort: set[str] = set()
     if RECORDER_STATUS in diagnostics:
         for key, value in _last_values(diagnostics[RECORDER_STATUS]).items():
             if key.startswith(_LOST) and value.isdigit():
                 lost[key[len(_LOST):]] = int(value)
+            elif key.startswith(_BEST_EFFORT) and value == "true":
+                best_effort.add(key[len(_BEST_EFFORT):])
     return {
         topic: TopicCompleteness(
             topic=topic,
@@ -105,6 +113,7 @@ def topic_completeness(
             exact=all(final for _, _, final in reports),
             publishers=tuple(node for node, _, _ in reports),
             lost_reported=lost.get(topic, 0),
+            best_effort=topic in best_effort,
         )
         for topic, reports in sorted(counts.items())
     }
@@ -125,9 +134,10 @@ def bag_completeness(path: str | Path, *, recover: bool = False) -> dict[str, To
 
 def completeness_summary(accounts: Mapping[str, TopicCompleteness]) -> dict[str, Any]:
     """``{"complete": bool, "exact": bool, "topics": {topic: figures}}``: complete when no
-    topic misses a message, exact when every count is a final one."""
+    topic the recorder subscribed reliably misses a message, exact when every count is a
+    final one."""
     return {
-        "complete": all(a.missing <= 0 for a in accounts.values()),
+        "complete": all(a.missing <= 0 for a in accounts.values() if not a.best_effort),
         "exact": all(a.exact for a in accounts.values()),
         "topics": {t: a.as_dict() for t, a in accounts.items()},
     }

@@ -215,6 +215,7 @@ class BagRecorder(Node):
         # Entries not recorded are harmless (the default names /clock, which a custom topic
         # list may leave out), so they are only reported, not rejected.
         best_effort_resolved = {self.resolve_topic_name(t) for t in best_effort}
+        self._best_effort = best_effort_resolved & set(resolved)  # reported with the counts
         transient_resolved = {self.resolve_topic_name(t) for t in transient_local}
         if unused := sorted((best_effort_resolved | transient_resolved) - set(resolved)):
             self.get_logger().debug(f"best_effort_topics / transient_local_topics not recorded: {unused}")
@@ -321,7 +322,8 @@ class BagRecorder(Node):
 
     def recording_status(self) -> tuple[int, str, dict[str, object]]:
         """(level, message, values) of ``bag_recorder: recording``: per topic ``recorded``,
-        ``lost`` (as DDS reports it) and ``published`` (as its publisher last reported)."""
+        ``lost`` (as DDS reports it), ``published`` (as its publisher last reported) and, for
+        a topic subscribed best effort, ``best_effort`` (its losses are the QoS's, not a fault)."""
         counts = self.bag.counts if self.bag.is_open else {}
         values: dict[str, object] = {}
         for topic in sorted(set(counts) | set(self._pending) | set(self.lost)):
@@ -329,6 +331,8 @@ class BagRecorder(Node):
             values[f"lost {topic}"] = self.lost.get(topic, 0)
             if topic in self.published:
                 values[f"published {topic}"] = self.published[topic]
+            if topic in self._best_effort:
+                values[f"best_effort {topic}"] = True
         lost = sum(self.lost.values())
         if lost:
             return 1, f"{lost} messages lost before they were recorded", values
