@@ -236,8 +236,10 @@ def loop_figures(raw: dict[str, Any] | None = None, repeats: int = 3) -> dict[st
 
 
 # --------------------------------------------------------------------------- ping-pong
-def _pingpong_main(role: str, duration_s: float, ready_timeout_s: float) -> int:
-    """One side of the ping-pong (run in its own process); ``ping`` prints its figures."""
+def _pingpong_main(role: str, duration_s: float, ready_timeout_s: float, raw: bool = False) -> int:
+    """One side of the ping-pong (run in its own process); ``ping`` prints its figures.
+    ``raw``: the messages travel as serialized bytes (a raw subscription, ``publish(bytes)``),
+    the floor of an rclpy round trip; else as message objects."""
     import signal
 
     import rclpy
@@ -247,6 +249,7 @@ def _pingpong_main(role: str, duration_s: float, ready_timeout_s: float) -> int:
     from sensor_msgs.msg import JointState
 
     from ur5_smfc.nodes.qos import LOCKSTEP_QOS
+    from ur5_smfc.nodes.state_codec import JointStateCodec
 
     stop = {"flag": False}
 
@@ -266,7 +269,7 @@ def _pingpong_main(role: str, duration_s: float, ready_timeout_s: float) -> int:
     try:
         if role == "echo":
             pong = node.create_publisher(JointState, _PONG_TOPIC, LOCKSTEP_QOS)
-            node.create_subscription(JointState, _PING_TOPIC, pong.publish, LOCKSTEP_QOS)
+            node.create_subscription(JointState, _PING_TOPIC, pong.publish, LOCKSTEP_QOS, raw=raw)
             while not stop["flag"] and time.monotonic() - t_start < lifetime_s:
                 executor.spin_until_future_complete(never, timeout_sec=0.1)
             return 0
@@ -278,22 +281,26 @@ def _pingpong_main(role: str, duration_s: float, ready_timeout_s: float) -> int:
         msg.position = [0.0] * 6
         msg.velocity = [0.0] * 6
         msg.effort = [0.0] * 6
+        codec, zeros = JointStateCodec(msg.name), np.zeros(6)
 
         def send() -> None:
             state["seq"] += 1
-            msg.header.stamp.nanosec = state["seq"] % 1_000_000_000
+            seq = state["seq"] % 1_000_000_000
+            msg.header.stamp.nanosec = seq
+            data = codec.encode_state(seq, zeros, zeros, zeros) if raw else msg  # the same message
             state["sent_at"] = time.perf_counter()
-            ping.publish(msg)
+            ping.publish(data)
 
-        def on_pong(answer: JointState) -> None:
-            if answer.header.stamp.nanosec != state["seq"] % 1_000_000_000:
+        def on_pong(answer: Any) -> None:
+            seq = codec.stamp_of(answer) if raw else answer.header.stamp.nanosec
+            if seq != state["seq"] % 1_000_000_000:
                 return  # an answer to a ping that was re-sent
             now = time.perf_counter()
             if state["measuring"]:
                 rtt.append(now - state["sent_at"])
             send()
 
-        node.create_subscription(JointState, _PONG_TOPIC, on_pong, LOCKSTEP_QOS)
+        node.create_subscription(JointState, _PONG_TOPIC, on_pong, LOCKSTEP_QOS, raw=raw)
         deadline = time.monotonic() + ready_timeout_s
         while ping.get_subscription_count() < 1 or node.count_publishers(_PONG_TOPIC) < 1:
             if stop["flag"] or time.monotonic() > deadline:
@@ -320,6 +327,7 @@ def _pingpong_main(role: str, duration_s: float, ready_timeout_s: float) -> int:
             "measured_s": elapsed,
             "round_trips_per_s": len(rtt) / elapsed,
             "round_trip_us": _stats_us(samples),
+            "message_as": "serialized bytes" if raw else "message objects",
         }))
     finally:
         executor.remove_node(node)
@@ -328,8 +336,10 @@ def _pingpong_main(role: str, duration_s: float, ready_timeout_s: float) -> int:
     return 0
 
 
-def pingpong_figures(duration_s: float = 3.0, ready_timeout_s: float = 30.0, transport: str | None = None) -> dict[str, Any]:
-    """Round trips per second of a bare two-process rclpy ping-pong (see the module doc).
+def pingpong_figures(duration_s: float = 3.0, ready_timeout_s: float = 30.0, transport: str | None = None,
+                     raw: bool = False) -> dict[str, Any]:
+    """Round trips per second of a bare two-process rclpy ping-pong (see the module doc), of
+    a sensor_msgs/JointState as message objects or (``raw``) as serialized bytes.
 
     Both processes run in a ROS domain of their own with loopback discovery, on the DDS
     ``transport`` given (None: the environment's choice), so that the baseline of a run
@@ -342,7 +352,7 @@ def pingpong_figures(duration_s: float = 3.0, ready_timeout_s: float = 30.0, tra
     from ur5_smfc.launch.process import NodeProcess, stop_all
 
     command = ["-m", "ur5_smfc.bench.loop", "pingpong"]
-    times = ["--duration", repr(duration_s), "--ready-timeout", repr(ready_timeout_s)]
+    times = ["--duration", repr(duration_s), "--ready-timeout", repr(ready_timeout_s), *(["--raw"] if raw else [])]
     with tempfile.TemporaryDirectory(prefix="ur5_smfc-pingpong-") as logs, acquire_domain() as domain:
         echo = NodeProcess(sys.executable, domain=domain, log_dir=logs, label="echo", args=[*command, "echo", *times],
                            transport=transport)
@@ -442,13 +452,18 @@ def lockstep_figures(
     with CpuLatencyRequest(0) as request:
         held = request.held
         before = pingpong_figures(pingpong_s, transport=transport)
+        before_bytes = pingpong_figures(pingpong_s, transport=transport, raw=True)
         summary = _run(raw, "lockstep", run_dir, progress)
         after = pingpong_figures(pingpong_s, transport=transport)
+        after_bytes = pingpong_figures(pingpong_s, transport=transport, raw=True)
     out = _run_figures(summary)
     out["cpu_latency_request"] = {"held": held, "refusal": request.refusal}
     baseline = 0.5 * (before["round_trips_per_s"] + after["round_trips_per_s"])
     out["pingpong_baseline"] = {"before": before, "after": after, "round_trips_per_s_mean": baseline}
     out["steps_per_round_trip_rate"] = out["steps_per_wall_s"] / baseline if out["steps_per_wall_s"] else None
+    floor = 0.5 * (before_bytes["round_trips_per_s"] + after_bytes["round_trips_per_s"])
+    out["pingpong_bytes_baseline"] = {"before": before_bytes, "after": after_bytes, "round_trips_per_s_mean": floor}
+    out["steps_per_bytes_round_trip_rate"] = out["steps_per_wall_s"] / floor if out["steps_per_wall_s"] else None
     out["hardware_final"] = summary.get("hardware_final")
     out["machine"] = machine_figures()
     return _json_ready(out)
@@ -486,8 +501,9 @@ def _main(argv: list[str] | None = None) -> int:
     parser.add_argument("role", choices=["ping", "echo"])
     parser.add_argument("--duration", type=float, default=3.0, help="measured time [s] (ping)")
     parser.add_argument("--ready-timeout", type=float, default=30.0, help="deadline for matching [s]")
+    parser.add_argument("--raw", action="store_true", help="serialized bytes instead of message objects")
     args = parser.parse_args(argv)
-    return _pingpong_main(args.role, args.duration, args.ready_timeout)
+    return _pingpong_main(args.role, args.duration, args.ready_timeout, args.raw)
 
 
 if __name__ == "__main__":
