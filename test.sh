@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up the project's venv (first use only) and run the tests (README, "Tests").
-#   bash test.sh                 every tier: unit (two workers), then stack, then realtime,
+#   bash test.sh                 every tier: unit (two workers), stack (three), then realtime,
 #                                each its own pytest run; a closing line sums the three
 #   bash test.sh PYTEST ARGS     pytest with these arguments, e.g. `bash test.sh -m unit`
 # Tiers (pytest markers): unit (in process, no DDS), stack (processes in lockstep or virtual
@@ -17,8 +17,9 @@ status=0
 for tier in unit stack realtime; do
   workers=()
   [ "$tier" = unit ] && workers=(-n 2)
-  # lockstep and virtual time do not depend on the load: two workers, one module each at a time
-  [ "$tier" = stack ] && workers=(-n 2 --dist loadgroup)
+  # lockstep and virtual time do not depend on the load: three workers (their processes wait
+  # on one another much of the time), one module each at a time
+  [ "$tier" = stack ] && workers=(-n 3 --dist loadgroup)
   echo "=== tier $tier" >&2
   code=0
   python -m pytest -m "$tier" "${workers[@]}" --junitxml="$REPORTS/$tier.xml" || code=$?

@@ -76,8 +76,8 @@ SHARED_RUN_MODULES = {"test_stack": "short_lockstep_run", "test_stack_bag_conten
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Give each test its tier: the one it is marked with, else ``unit``; two is an error.
-    A process test's xdist group is its module (or the run it shares), so that two workers
-    (``test.sh``: ``-n 2 --dist loadgroup`` for the stack tier) start each module's processes once."""
+    A process test's xdist group is its module (or the run it shares), so that the workers
+    (``test.sh``: ``-n 3 --dist loadgroup`` for the stack tier) start each module's processes once."""
     for item in items:
         marked = [t for t in TIERS if item.get_closest_marker(t) is not None]
         if len(marked) > 1:
