@@ -179,7 +179,9 @@ def test_node_process_environment_logs_rss_and_clean_stop(
         assert proc.is_alive() and proc.returncode is None
         assert proc.sample_peak_rss() is not None and proc.peak_rss_mb >= 64  # type: ignore[operator]
         proc.check_running()
-        code = proc.stop(timeout_s=5.0)
+        # SIGINT ends it (its handler exits 0): the deadline before SIGTERM only bounds a
+        # starved machine's delay (5 s was once too short beside three workers' stacks)
+        code = proc.stop(timeout_s=30.0)
     assert code == 0 and proc.ended_by == "SIGINT" and not proc.is_alive()
     assert proc.stop() == 0  # idempotent
     report = yaml.safe_load(proc.stdout_path.read_text().splitlines()[0])
