@@ -22,6 +22,10 @@ Sections:
   realtime  the default experiment (the paper's gains) in real time: late/missing fraction, latency
             and period p50/p99, next to two 1 kHz sleep loops (a bare one beside the run,
             one scheduled as the hardware alone before and after it) and their ratios.
+  hotpath   the ROS hot path taken apart (``ur5_smfc.bench.hot_path``): the Python work of the
+            hardware's and the controller's shells per step, the bytes ping-pong on one CPU,
+            two and unpinned, alone and with a recorder-like third reader, and the CPU of a
+            bare 1 kHz loop publishing one state a period (reliable, best effort).
   idle      an idle and a protectively stopped real-time ur5_hardware: CPU share of a core
             over ``--idle-window-s`` each, and the share of the stopped window's periods that
             published a state (``ur5_smfc.bench.idle``).
@@ -40,6 +44,7 @@ from typing import Any
 
 import yaml
 
+from ur5_smfc.bench.hot_path import hot_path_figures
 from ur5_smfc.bench.idle import idle_figures
 from ur5_smfc.bench.ik import run_ik_benchmark
 from ur5_smfc.bench.loop import lockstep_figures, loop_figures, realtime_figures
@@ -94,6 +99,14 @@ def realtime_section(args: argparse.Namespace) -> dict[str, Any]:
     the two 1 kHz sleep-loop baselines (bare beside the run; FIFO before and after it)."""
     raw = yaml.safe_load((ROOT / "config" / "experiments" / "default.yaml").read_text())
     return realtime_figures(raw, run_dir=args.run_dir)
+
+
+@section("hotpath")
+def hot_path_section(args: argparse.Namespace) -> dict[str, Any]:
+    """The ROS hot path taken apart: the shells' Python per step, the bytes ping-pong floors
+    (one CPU, two, unpinned; alone and with a recorder-like third reader), the CPU of a bare
+    1 kHz publishing loop (ur5_smfc.bench.hot_path)."""
+    return hot_path_figures(pingpong_s=args.pingpong_s)
 
 
 @section("idle")

@@ -23,7 +23,7 @@ import platform
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -267,6 +267,12 @@ def _pingpong_main(role: str, duration_s: float, ready_timeout_s: float, raw: bo
     lifetime_s = ready_timeout_s + duration_s + 30.0  # the echo ends by itself at the latest then
     t_start = time.monotonic()
     try:
+        if role == "tap":  # a third reader of both topics, as the recorder reads the stack's streams
+            for topic in (_PING_TOPIC, _PONG_TOPIC):
+                node.create_subscription(JointState, topic, lambda message: None, LOCKSTEP_QOS, raw=raw)
+            while not stop["flag"] and time.monotonic() - t_start < lifetime_s:
+                executor.spin_until_future_complete(never, timeout_sec=0.1)
+            return 0
         if role == "echo":
             pong = node.create_publisher(JointState, _PONG_TOPIC, LOCKSTEP_QOS)
             node.create_subscription(JointState, _PING_TOPIC, pong.publish, LOCKSTEP_QOS, raw=raw)
@@ -337,13 +343,16 @@ def _pingpong_main(role: str, duration_s: float, ready_timeout_s: float, raw: bo
 
 
 def pingpong_figures(duration_s: float = 3.0, ready_timeout_s: float = 30.0, transport: str | None = None,
-                     raw: bool = False) -> dict[str, Any]:
+                     raw: bool = False, cpus: Mapping[str, set[int]] | None = None, tap: bool = False) -> dict[str, Any]:
     """Round trips per second of a bare two-process rclpy ping-pong (see the module doc), of
     a sensor_msgs/JointState as message objects or (``raw``) as serialized bytes.
 
     Both processes run in a ROS domain of their own with loopback discovery, on the DDS
     ``transport`` given (None: the environment's choice), so that the baseline of a run
     uses the run's; both are ended by PID (the echo by SIGINT once the ping has reported).
+    ``cpus``: the CPUs of the roles ``ping``, ``echo`` and ``tap`` (a role not named: any);
+    ``tap``: a third process reads both topics, as the recorder reads the stack's two 1 kHz
+    streams (its cost to the writers is the difference with the ping-pong without it).
 
     Raises:
         RuntimeError: the ping reported an error or did not finish by its deadline.
@@ -353,23 +362,27 @@ def pingpong_figures(duration_s: float = 3.0, ready_timeout_s: float = 30.0, tra
 
     command = ["-m", "ur5_smfc.bench.loop", "pingpong"]
     times = ["--duration", repr(duration_s), "--ready-timeout", repr(ready_timeout_s), *(["--raw"] if raw else [])]
+    cpus = cpus or {}
     with tempfile.TemporaryDirectory(prefix="ur5_smfc-pingpong-") as logs, acquire_domain() as domain:
-        echo = NodeProcess(sys.executable, domain=domain, log_dir=logs, label="echo", args=[*command, "echo", *times],
-                           transport=transport)
-        ping = NodeProcess(sys.executable, domain=domain, log_dir=logs, label="ping", args=[*command, "ping", *times],
-                           transport=transport)
+        roles = ["tap", "echo", "ping"] if tap else ["echo", "ping"]
+        procs = {role: NodeProcess(sys.executable, domain=domain, log_dir=logs, label=role,
+                                   args=[*command, role, *times], transport=transport, cpus=cpus.get(role))
+                 for role in roles}
+        ping = procs["ping"]
         try:
-            echo.start()
-            ping.start()
+            for role in roles:
+                procs[role].start()
             code = ping.wait(ready_timeout_s + duration_s + 30.0)
             text = ping.stdout_path.read_text().strip().splitlines()
         finally:
-            stop_all([ping, echo])
+            stop_all(list(procs.values())[::-1])
         report = json.loads(text[-1]) if text else {"error": f"no output:\n{ping.log_tail()}"}
         if code != 0 or "error" in report:
             raise RuntimeError(f"ping-pong failed (status {code}): {report}\n{ping.log_tail()}")
         report["ros_domain_id"] = domain.domain_id
         report["dds_transport"] = transport or "as the environment chooses"
+        report["cpus"] = {role: sorted(c) for role, c in cpus.items()}
+        report["tap"] = tap
     return report
 
 
@@ -498,7 +511,7 @@ def _main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description="one side of the rclpy ping-pong baseline")
     parser.add_argument("command", choices=["pingpong"])
-    parser.add_argument("role", choices=["ping", "echo"])
+    parser.add_argument("role", choices=["ping", "echo", "tap"])
     parser.add_argument("--duration", type=float, default=3.0, help="measured time [s] (ping)")
     parser.add_argument("--ready-timeout", type=float, default=30.0, help="deadline for matching [s]")
     parser.add_argument("--raw", action="store_true", help="serialized bytes instead of message objects")
