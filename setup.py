@@ -38,6 +38,10 @@ setup(
         # Monte-Carlo sweeps (ur5_smfc.sweep): local or on any Dask cluster; the results table
         "dask[distributed]>=2025.1,<2027",
         "pyarrow>=17,<27",
+        # physically consistent identification (ur5_smfc.analysis.identification): the
+        # LMI-constrained least squares, a semidefinite program solved by Clarabel
+        "cvxpy>=1.6,<1.10",
+        "clarabel>=0.9,<0.12",
     ],
     extras_require={
         "test": [
