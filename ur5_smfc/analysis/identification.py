@@ -8,8 +8,11 @@ Three regressions (method, criteria and results: ``docs/identification.md``):
 - motor current, per joint, on the samples where it moves: ``i_j = (tau_j + F_v v_dz + F_c
   sgn(v)) / k_j`` with tau the identified model's torque, v_dz = v - dead zone sgn(v) as in
   the plant's friction; linear in (1 / k, F_v / k, F_c / k);
-- the controller's own model (a diagnostic): every inertial parameter of the chain plus the
-  rotor inertias, reduced to the identifiable (base) columns.
+- the controller's own model: every inertial parameter of the chain plus the rotor
+  inertias, reduced to the identifiable (base) parameters (:func:`fit_base_parameters`), and
+  a physically consistent full set of them, by LMI-constrained least squares with a prior
+  toward Kufieta's Model C (:func:`identify_consistent_model`; the convex program is in
+  :mod:`ur5_smfc.analysis.inertial_parameters`).
 
 Confidence intervals use a Newey-West (Bartlett) covariance within each movement, since the
 residuals are correlated in time; :func:`least_squares` also keeps the white-noise one.
@@ -25,10 +28,22 @@ from statistics import NormalDist
 import numpy as np
 import pinocchio as pin
 
+from ur5_smfc.analysis.inertial_parameters import (
+    N_LINK_PARAMETERS,
+    BaseParameters,
+    ConsistentFit,
+    ConsistentFitSettings,
+    InertialParameterError,
+    base_parameters,
+    fit_consistent_parameters,
+    link_from_parameters,
+    link_parameters,
+    parameter_names,
+)
 from ur5_smfc.analysis.ur5_logs import RecordedMovement
 from ur5_smfc.core.errors import ConfigurationError, Ur5SmfcError
 from ur5_smfc.core.model import Ur5Model
-from ur5_smfc.core.robot import N_JOINTS, RobotParameters
+from ur5_smfc.core.robot import N_JOINTS, DhParameters, LinkInertia, RobotParameters
 
 __all__ = [
     "IdentificationError",
@@ -49,13 +64,24 @@ __all__ = [
     "FrictionCriteria",
     "FrictionDecision",
     "assess_friction",
+    "FULL_PARAMETER_NAMES",
     "full_regressor",
+    "standard_parameters",
+    "links_from_standard_parameters",
+    "model_base_parameters",
     "base_columns",
+    "BaseFit",
+    "fit_base_parameters",
+    "ConsistentModel",
+    "identify_consistent_model",
+    "ConsistentFold",
+    "cross_validate_consistent",
     "ControllerModel",
     "fit_controller_model",
     "inertia_mismatch",
     "bang_bang_states",
     "minimum_diagonal_inertia",
+    "smallest_mass_matrix_eigenvalue",
 ]
 
 
@@ -608,20 +634,236 @@ def full_regressor(model: Ur5Model, q: np.ndarray, qd: np.ndarray, qdd: np.ndarr
     return out
 
 
-def base_columns(model: Ur5Model, n_samples: int = 300, seed: int = 0, tol: float = 1e-9) -> np.ndarray:
-    """Indices of the identifiable (base) columns of :func:`full_regressor`.
+#: The 66 columns of :func:`full_regressor`: ``m_1 .. Izz_6`` (joint frames) then ``Ia_1 .. Ia_6``.
+FULL_PARAMETER_NAMES: tuple[str, ...] = parameter_names(N_JOINTS)
 
-    An unpivoted QR of the regressor stacked over random states: a column whose R_jj is
-    below ``tol`` times the largest is a combination of the columns before it.
+
+def standard_parameters(params: RobotParameters) -> np.ndarray:
+    """The 66 parameters of :func:`full_regressor` of a set: its links in the joint frames, its rotor inertias.
+
+    Link i is given in DH frame i, which sits in joint i's frame at ``dh.fixed_transform(i)``
+    (as ``core.model`` builds the Pinocchio model): c_joint = R c + t, I_joint = R I R^T.
+    """
+    out = []
+    for i, link in enumerate(params.links):
+        fixed = params.dh.fixed_transform(i)
+        rot = fixed[:3, :3]
+        out.append(link_parameters(link.mass_kg, rot @ link.com_m + fixed[:3, 3], rot @ link.inertia_kgm2 @ rot.T))
+    return np.concatenate([*out, np.asarray(params.armature_kgm2, dtype=float)])
+
+
+def links_from_standard_parameters(
+    pi: np.ndarray, dh: DhParameters, geometry: Sequence[LinkInertia] | None = None
+) -> tuple[tuple[LinkInertia, ...], np.ndarray]:
+    """The inverse of :func:`standard_parameters`: (links in their DH frames, rotor inertias (6,)).
+
+    Args:
+        pi: 66 parameters.
+        dh: the kinematics whose joint frames ``pi`` is given in.
+        geometry: links whose cylinders the new links keep as their geometry (the URDF's
+            visuals), or None for none.
+
+    Raises:
+        ConfigurationError: ``pi`` of another shape; a link that ``LinkInertia`` refuses
+            (not physically consistent).
+        InertialParameterError: a link without positive mass.
+    """
+    pi = np.asarray(pi, dtype=float)
+    if pi.shape != (len(FULL_PARAMETER_NAMES),) or not np.all(np.isfinite(pi)):
+        raise ConfigurationError("pi", pi.shape, f"{len(FULL_PARAMETER_NAMES)} finite parameters")
+    links = []
+    for i in range(N_JOINTS):
+        m, c, ic = link_from_parameters(pi[N_LINK_PARAMETERS * i : N_LINK_PARAMETERS * (i + 1)])
+        fixed = dh.fixed_transform(i)
+        rot = fixed[:3, :3]
+        inertia = rot.T @ ic @ rot
+        links.append(LinkInertia(mass_kg=m, com_m=rot.T @ (c - fixed[:3, 3]), inertia_kgm2=0.5 * (inertia + inertia.T),
+                                 cylinders=() if geometry is None else geometry[i].cylinders))
+    return tuple(links), pi[N_LINK_PARAMETERS * N_JOINTS :].copy()
+
+
+def model_base_parameters(model: Ur5Model, n_samples: int = 300, seed: int = 0, tol: float = 1e-9) -> BaseParameters:
+    """The base parameters of the arm's :func:`full_regressor` (its kinematics only matter).
+
+    QR with column pivoting of the regressor stacked over ``n_samples`` random states (q
+    uniform in [-pi, pi]^6, qd and qdd standard normal; ``seed``), see
+    :func:`ur5_smfc.analysis.inertial_parameters.base_parameters`.
     """
     if isinstance(n_samples, bool) or not isinstance(n_samples, int) or n_samples < 20:
         raise ConfigurationError("n_samples", n_samples, "an integer >= 20")
     rng = np.random.default_rng(seed)
     q = rng.uniform(-np.pi, np.pi, (n_samples, N_JOINTS))
-    w = full_regressor(model, q, rng.normal(size=q.shape), rng.normal(size=q.shape)).reshape(-1, 66)
-    r = np.linalg.qr(w, mode="r")
-    d = np.abs(np.diag(r))
-    return np.flatnonzero(d > tol * d.max())
+    w = full_regressor(model, q, rng.normal(size=q.shape), rng.normal(size=q.shape))
+    return base_parameters(w.reshape(-1, len(FULL_PARAMETER_NAMES)), FULL_PARAMETER_NAMES, tol)
+
+
+def base_columns(model: Ur5Model, n_samples: int = 300, seed: int = 0, tol: float = 1e-9) -> np.ndarray:
+    """Indices of the identifiable (base) columns of :func:`full_regressor` (:func:`model_base_parameters`)."""
+    return model_base_parameters(model, n_samples, seed, tol).columns
+
+
+def _regressor_blocks(model: Ur5Model, movements: Sequence[RecordedMovement]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(Y (6 N, 66), m_target (6 N,)) of each movement at its targets."""
+    blocks = []
+    for m in movements:
+        y = full_regressor(model, m["q_target"], m["qd_target"], m["qdd_target"])
+        blocks.append((y.reshape(-1, y.shape[2]), m["m_target"].reshape(-1)))
+    return blocks
+
+
+@dataclass(frozen=True, eq=False)
+class BaseFit:
+    """The base parameters fitted by ordinary least squares to the target torques.
+
+    Attributes:
+        base: which combinations (:class:`~ur5_smfc.analysis.inertial_parameters.BaseParameters`).
+        fit: their least squares (Newey-West intervals; ``condition_number`` of the base
+            regressor on the data with unit-norm columns).
+        condition_number_raw: of the base regressor on the data, SI units.
+        movements: the movements fitted.
+    """
+
+    base: BaseParameters
+    fit: LinearFit
+    condition_number_raw: float
+    movements: tuple[str, ...]
+
+
+def fit_base_parameters(
+    movements: Sequence[RecordedMovement], kinematics: RobotParameters, hac_window_s: float = 1.0
+) -> BaseFit:
+    """Least squares of ``m_target = Y_b(q, qd, qdd)_target beta`` over the base parameters beta.
+
+    Rows are the six joints of every sample. The Newey-West covariance takes the score of
+    each sample (the sum over its six rows of y r) as one observation, with lags of up to
+    ``hac_window_s`` within each movement (the six joints' errors of one instant are
+    correlated too).
+
+    Raises:
+        IdentificationError: no movement, or base parameters the data do not excite.
+    """
+    movements = _check_movements(movements)
+    model = Ur5Model(_rigid(kinematics))
+    base = model_base_parameters(model)
+    blocks = [(y[:, base.columns], tau) for y, tau in _regressor_blocks(model, movements)]
+    fit = least_squares(blocks, base.base_names(), 0)
+    a_all = np.vstack([y for y, _ in blocks])
+    gram_inv = np.linalg.inv(a_all.T @ a_all)
+    scores = []
+    for y, tau in blocks:
+        g = (y * (y @ fit.coefficients - tau)[:, None]).reshape(-1, N_JOINTS, base.rank).sum(axis=1)
+        scores.append((g, np.ones(len(g))))
+    lag = max(lag_samples(m, hac_window_s) for m in movements)
+    fit = dataclasses.replace(fit, covariance=newey_west_covariance(scores, gram_inv, lag), hac_lag=lag)
+    raw = float(np.linalg.cond(a_all))
+    return BaseFit(base=base, fit=fit, condition_number_raw=raw, movements=tuple(m.name for m in movements))
+
+
+@dataclass(frozen=True, eq=False)
+class ConsistentModel:
+    """A physically consistent full set identified from target torques.
+
+    Attributes:
+        params: the parameter set: the kinematics' DH and friction, the identified links
+            (the prior's cylinders as their geometry) and rotor inertias.
+        fit: the convex program's result (standard parameters, RMS, prior distance).
+        movements: the movements fitted.
+    """
+
+    params: RobotParameters
+    fit: ConsistentFit
+    movements: tuple[str, ...]
+
+
+def identify_consistent_model(
+    movements: Sequence[RecordedMovement],
+    kinematics: RobotParameters,
+    prior: RobotParameters,
+    settings: ConsistentFitSettings | None = None,
+    name: str | None = None,
+) -> ConsistentModel:
+    """Every link's inertial parameters and the rotor inertias, physically consistent, from ``m_target``.
+
+    The LMI-constrained least squares of :func:`~ur5_smfc.analysis.inertial_parameters.fit_consistent_parameters`
+    on :func:`full_regressor` at the targets; the prior is ``prior``'s links (Kufieta's Model C)
+    and counts only where the data leave the parameters free (within the fit tolerance).
+
+    Args:
+        movements: recorded movements.
+        kinematics: the DH chain (and the friction the set keeps).
+        prior: the links the prior is taken from (their DH must be ``kinematics``'s for the
+            joint frames to agree; its rotor inertias are not used).
+        settings: the convex program's settings.
+        name: the set's name (default: ``kinematics.name``).
+
+    Raises:
+        IdentificationError: no movement, or the convex program failed.
+    """
+    movements = _check_movements(movements)
+    model = Ur5Model(_rigid(kinematics))
+    prior_pi = standard_parameters(dataclasses.replace(kinematics, links=prior.links, armature_kgm2=np.zeros(N_JOINTS)))
+    try:
+        fit = fit_consistent_parameters(_regressor_blocks(model, movements), prior_pi, N_JOINTS, settings)
+        links, armature = links_from_standard_parameters(fit.parameters, kinematics.dh, prior.links)
+    except InertialParameterError as err:
+        raise IdentificationError(f"consistent identification on {[m.name for m in movements]}: {err}") from err
+    params = dataclasses.replace(kinematics, name=name or kinematics.name, links=links, armature_kgm2=armature)
+    return ConsistentModel(params=params, fit=fit, movements=tuple(m.name for m in movements))
+
+
+@dataclass(frozen=True, eq=False)
+class ConsistentFold:
+    """One fold of leave-one-movement-out cross-validation of the consistent identification.
+
+    Attributes:
+        held_out: the movement tested.
+        trained_on: the movements fitted.
+        model: the set identified on them.
+        rms_train_nm: RMS of the target-torque error on the training movements (6,).
+        rms_held_out_nm: RMS of the target-torque error on ``held_out`` (6,).
+        rms_base_held_out_nm: the same for the unconstrained base-parameter fit on the same
+            training movements (6,).
+    """
+
+    held_out: str
+    trained_on: tuple[str, ...]
+    model: ConsistentModel
+    rms_train_nm: np.ndarray
+    rms_held_out_nm: np.ndarray
+    rms_base_held_out_nm: np.ndarray
+
+
+def cross_validate_consistent(
+    movements: Sequence[RecordedMovement],
+    kinematics: RobotParameters,
+    prior: RobotParameters,
+    settings: ConsistentFitSettings | None = None,
+) -> tuple[ConsistentFold, ...]:
+    """Leave one movement out: identify on the others, RMS [N m] of the target torque on it.
+
+    Raises:
+        IdentificationError: fewer than two movements.
+    """
+    movements = _check_movements(movements, minimum=2)
+    folds = []
+    for k, held in enumerate(movements):
+        train = movements[:k] + movements[k + 1 :]
+        ident = identify_consistent_model(train, kinematics, prior, settings)
+        model = Ur5Model(ident.params)
+        base = fit_base_parameters(train, kinematics)
+        y = full_regressor(Ur5Model(_rigid(kinematics)), held["q_target"], held["qd_target"], held["qdd_target"])
+        base_err = y[:, :, base.base.columns] @ base.fit.coefficients - held["m_target"]
+        folds.append(
+            ConsistentFold(
+                held_out=held.name,
+                trained_on=tuple(m.name for m in train),
+                model=ident,
+                rms_train_nm=rms(np.vstack([target_torque_error(model, m) for m in train])),
+                rms_held_out_nm=rms(target_torque_error(model, held)),
+                rms_base_held_out_nm=rms(base_err),
+            )
+        )
+    return tuple(folds)
 
 
 @dataclass(frozen=True, eq=False)
@@ -652,20 +894,14 @@ class ControllerModel:
 
 
 def fit_controller_model(movements: Sequence[RecordedMovement], kinematics: RobotParameters) -> ControllerModel:
-    """Fit every base parameter of the chain (links and rotor inertias) to ``m_target``.
+    """Fit every base parameter of the chain (links and rotor inertias) to ``m_target``
+    (:func:`fit_base_parameters`), as a model with a torque and an inertia matrix.
 
     Raises:
         IdentificationError: no movement, or the base columns not excited.
     """
-    movements = _check_movements(movements)
-    model = Ur5Model(_rigid(kinematics))
-    cols = base_columns(model)
-    blocks = []
-    for m in movements:
-        y = full_regressor(model, m["q_target"], m["qd_target"], m["qdd_target"])[:, :, cols]
-        blocks.append((y.reshape(-1, len(cols)), m["m_target"].reshape(-1)))
-    fit = least_squares(blocks, tuple(f"p{c}" for c in cols), 0)
-    return ControllerModel(model=model, columns=cols, fit=fit)
+    base = fit_base_parameters(movements, kinematics)
+    return ControllerModel(model=Ur5Model(_rigid(kinematics)), columns=base.base.columns, fit=base.fit)
 
 
 def inertia_mismatch(reference: ControllerModel, model: Ur5Model, q: np.ndarray) -> np.ndarray:
@@ -718,3 +954,26 @@ def minimum_diagonal_inertia(params: RobotParameters, n_samples: int = 20000, se
     for q in rng.uniform(-np.pi, np.pi, (n_samples, N_JOINTS)):
         low = np.minimum(low, np.diag(model.mass_matrix(q)))
     return low
+
+
+def smallest_mass_matrix_eigenvalue(
+    params: RobotParameters, n_samples: int = 10000, seed: int = 0
+) -> tuple[float, float]:
+    """(smallest eigenvalue of M(q) [kg m^2], largest defect [kg m^2 or N m]) over ``n_samples``
+    configurations uniform in [-pi, pi]^6 (``seed``).
+
+    M(q) is ``Ur5Model.mass_matrix`` (Pinocchio's crba, rotor inertia included); the defect is
+    the largest of |M - M^T| and |M qdd - (rnea(q, 0, qdd) - G(q))| for a standard normal qdd
+    at each configuration (two algorithms, one inertia)."""
+    if isinstance(n_samples, bool) or not isinstance(n_samples, int) or n_samples < 1:
+        raise ConfigurationError("n_samples", n_samples, "an integer >= 1")
+    model = Ur5Model(params)
+    rng = np.random.default_rng(seed)
+    low, asym = np.inf, 0.0
+    for q in rng.uniform(-np.pi, np.pi, (n_samples, N_JOINTS)):
+        m = model.mass_matrix(q)
+        qdd = rng.normal(size=N_JOINTS)
+        via_rnea = model.inverse_dynamics(q, np.zeros(N_JOINTS), qdd) - model.gravity(q)
+        asym = max(asym, float(np.max(np.abs(m - m.T))), float(np.max(np.abs(m @ qdd - via_rnea))))
+        low = min(low, float(np.linalg.eigvalsh(m)[0]))
+    return low, asym
