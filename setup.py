@@ -42,6 +42,8 @@ setup(
         # LMI-constrained least squares, a semidefinite program solved by Clarabel
         "cvxpy>=1.6,<1.10",
         "clarabel>=0.9,<0.12",
+        # QR with column pivoting (the base parameters)
+        "scipy>=1.11,<2",
     ],
     extras_require={
         "test": [
