@@ -15,6 +15,7 @@ from ur5_smfc.core.robot import (
     LinkInertia,
     kufieta_model_c_links,
     robot_parameters,
+    ur5_identified_links,
 )
 
 
@@ -101,3 +102,19 @@ def test_parameters_are_immutable() -> None:
         params.dh.d_m[0] = 1.0
     with pytest.raises(AttributeError):
         params.name = "other"  # type: ignore[misc]
+
+
+def test_identified_links_are_physical_and_keep_model_c_geometry() -> None:
+    # ur5_identified's links are typed in (identified), not built from cylinders: each must pass
+    # LinkInertia's checks with margin, and keeps Model C's cylinders for its URDF visuals only.
+    identified, model_c = ur5_identified_links(), kufieta_model_c_links()
+    assert robot_parameters("ur5_identified").links[2].mass_kg == identified[2].mass_kg
+    for link, ref in zip(identified, model_c, strict=True):
+        eig = np.linalg.eigvalsh(link.inertia_kgm2)
+        assert link.mass_kg > 0.1 and eig[0] > 1e-6 and eig[0] + eig[1] - eig[2] > 1e-6
+        assert np.all(np.abs(link.com_m) < 0.3)
+        assert len(link.cylinders) == len(ref.cylinders)
+        assert sum(c.mass_kg for c in link.cylinders) == pytest.approx(ref.mass_kg)
+    # plausibility: the forearm and wrists together within 5 % of UR's published masses (4.96 kg)
+    ur_published = 2.33 + 1.219 + 1.219 + 0.1879
+    assert sum(k.mass_kg for k in identified[2:]) == pytest.approx(ur_published, rel=0.05)

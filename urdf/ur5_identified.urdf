@@ -7,48 +7,48 @@
   <link name="base_link" />
   <link name="base_link_inertia">
     <visual>
-      <origin xyz="0 0 0.012082" rpy="0 0 0" />
+      <origin xyz="0 0 0.012081999955" rpy="0 0 0" />
       <geometry>
-        <cylinder radius="0.0589" length="0.024164" />
+        <cylinder radius="0.0589" length="0.02416399991" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="0 0 0.012082" rpy="0 0 0" />
+      <origin xyz="0 0 0.012081999955" rpy="0 0 0" />
       <geometry>
-        <cylinder radius="0.0589" length="0.024164" />
+        <cylinder radius="0.0589" length="0.02416399991" />
       </geometry>
     </collision>
   </link>
   <link name="base" />
   <link name="shoulder_link">
     <inertial>
-      <origin xyz="0 -0.00193 -0.02561" rpy="0 0 0" />
-      <mass value="3.7" />
-      <inertia ixx="0.0066763822175" ixy="0" ixz="0" iyy="0.0066763822175" iyz="0" izz="0.0064180385" />
+      <origin xyz="0 -0.001929999997 -0.02561000009" rpy="0 0 0" />
+      <mass value="3.700000002" />
+      <inertia ixx="0.006676382326" ixy="0" ixz="0" iyy="0.006676382326" iyz="1.09048620818101e-12" izz="0.006418038576" />
     </inertial>
     <visual>
-      <origin xyz="0 -0.00193 -0.0379" rpy="0 0 0" />
+      <origin xyz="0 -0.001929999997 -0.03790000009" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.05419" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="0 -0.00193 -0.0379" rpy="0 0 0" />
+      <origin xyz="0 -0.001929999997 -0.03790000009" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.05419" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="0 -0.00193 0.0271" rpy="0 0 0" />
+      <origin xyz="0 -0.001929999997 0.02709999991" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.07581" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="0 -0.00193 0.0271" rpy="0 0 0" />
+      <origin xyz="0 -0.001929999997 0.02709999991" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.07581" />
       </geometry>
@@ -56,71 +56,71 @@
   </link>
   <link name="upper_arm_link">
     <inertial>
-      <origin xyz="-0.2125 0 0.11336" rpy="0 0 0" />
-      <mass value="8.393" />
-      <inertia ixx="0.0148520064078" ixy="0" ixz="0" iyy="0.3563585119178" iyz="0" izz="0.35526061101" />
+      <origin xyz="-0.2141831521 6.729754147e-07 0.1133599997" rpy="0 0 0" />
+      <mass value="8.393000013" />
+      <inertia ixx="0.1836707968" ixy="-0.0003000768583" ixz="-0.00177694512" iyy="0.1815120988" iyz="-3.560950727e-05" izz="0.3492329874" />
     </inertial>
     <visual>
-      <origin xyz="-0.425 0 0.0971" rpy="0 0 0" />
+      <origin xyz="-0.4266831521 6.729754147e-07 0.0970999997" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.05419" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="-0.425 0 0.0971" rpy="0 0 0" />
+      <origin xyz="-0.4266831521 6.729754147e-07 0.0970999997" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.05419" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="-0.425 0 0.1621" rpy="0 0 0" />
+      <origin xyz="-0.4266831521 6.729754147e-07 0.1620999997" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.07581" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="-0.425 0 0.1621" rpy="0 0 0" />
+      <origin xyz="-0.4266831521 6.729754147e-07 0.1620999997" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.07581" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="-0.2125 0 0.135" rpy="0 1.5707963267948966 0" />
+      <origin xyz="-0.2141831521 6.729754147e-07 0.1349999997" rpy="0 1.5707963267948966 0" />
       <geometry>
         <cylinder radius="0.043" length="0.3072" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="-0.2125 0 0.135" rpy="0 1.5707963267948966 0" />
+      <origin xyz="-0.2141831521 6.729754147e-07 0.1349999997" rpy="0 1.5707963267948966 0" />
       <geometry>
         <cylinder radius="0.043" length="0.3072" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="0 0 0.0971" rpy="0 0 0" />
+      <origin xyz="-0.00168315209999997 6.729754147e-07 0.0970999997" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.05419" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="0 0 0.0971" rpy="0 0 0" />
+      <origin xyz="-0.00168315209999997 6.729754147e-07 0.0970999997" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.05419" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="0 0 0.1621" rpy="0 0 0" />
+      <origin xyz="-0.00168315209999997 6.729754147e-07 0.1620999997" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.07581" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="0 0 0.1621" rpy="0 0 0" />
+      <origin xyz="-0.00168315209999997 6.729754147e-07 0.1620999997" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.07581" />
       </geometry>
@@ -128,71 +128,71 @@
   </link>
   <link name="forearm_link">
     <inertial>
-      <origin xyz="-0.27232 0 0.0265" rpy="0 0 0" />
-      <mass value="2.275" />
-      <inertia ixx="0.00247193057096666" ixy="0" ixz="0.0034283682659" iyy="0.0550875235951333" iyz="0" izz="0.0546410608741667" />
+      <origin xyz="-0.2900524169 3.463439513e-06 0.02892057302" rpy="0 0 0" />
+      <mass value="2.561259278" />
+      <inertia ixx="0.00111747377" ixy="0.000143439438" ixz="1.123919848e-05" iyy="0.001130077585" iyz="1.779545258e-05" izz="0.0004002123947" />
     </inertial>
     <visual>
-      <origin xyz="-0.39225 0 0.04577" rpy="0 0 0" />
+      <origin xyz="-0.4099824169 3.463439513e-06 0.04819057302" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.04846" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="-0.39225 0 0.04577" rpy="0 0 0" />
+      <origin xyz="-0.4099824169 3.463439513e-06 0.04819057302" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.04846" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="-0.39225 0 -0.00673" rpy="0 0 0" />
+      <origin xyz="-0.4099824169 3.463439513e-06 -0.00430942698" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.05654" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="-0.39225 0 -0.00673" rpy="0 0 0" />
+      <origin xyz="-0.4099824169 3.463439513e-06 -0.00430942698" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.05654" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="-0.2065 0 0.0175" rpy="0 1.5707963267948966 0" />
+      <origin xyz="-0.2242324169 3.463439513e-06 0.01992057302" rpy="0 1.5707963267948966 0" />
       <geometry>
         <cylinder radius="0.0376" length="0.2947" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="-0.2065 0 0.0175" rpy="0 1.5707963267948966 0" />
+      <origin xyz="-0.2242324169 3.463439513e-06 0.01992057302" rpy="0 1.5707963267948966 0" />
       <geometry>
         <cylinder radius="0.0376" length="0.2947" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="-0.000249999999999972 0 0.04362" rpy="0 0 0" />
+      <origin xyz="-0.0179824169 3.463439513e-06 0.04604057302" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.05275" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="-0.000249999999999972 0 0.04362" rpy="0 0 0" />
+      <origin xyz="-0.0179824169 3.463439513e-06 0.04604057302" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.05275" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="-0.000249999999999972 0 -0.0014" rpy="0 0 0" />
+      <origin xyz="-0.0179824169 3.463439513e-06 0.00102057302" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.0373" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="-0.000249999999999972 0 -0.0014" rpy="0 0 0" />
+      <origin xyz="-0.0179824169 3.463439513e-06 0.00102057302" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0589" length="0.0373" />
       </geometry>
@@ -200,32 +200,32 @@
   </link>
   <link name="wrist_1_link">
     <inertial>
-      <origin xyz="0 -0.01634 -0.0018" rpy="0 0 0" />
-      <mass value="1.219" />
-      <inertia ixx="0.00119858622813333" ixy="0" ixz="0" iyy="0.00089874432" iyz="0" izz="0.00119858622813333" />
+      <origin xyz="8.844601079e-06 -0.02719204052 0.02002166332" rpy="0 0 0" />
+      <mass value="0.9306124093" />
+      <inertia ixx="0.001362124307" ixy="-2.361081332e-05" ixz="-2.83898188e-05" iyy="0.000973857185" iyz="-0.0005964014382" izz="0.0004186873902" />
     </inertial>
     <visual>
-      <origin xyz="0 -0.02577 -0.0018" rpy="1.5707963267948966 0 0" />
+      <origin xyz="8.844601079e-06 -0.03662204052 0.02002166332" rpy="1.5707963267948966 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.04846" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="0 -0.02577 -0.0018" rpy="1.5707963267948966 0 0" />
+      <origin xyz="8.844601079e-06 -0.03662204052 0.02002166332" rpy="1.5707963267948966 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.04846" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="0 0.02673 -0.0018" rpy="1.5707963267948966 0 0" />
+      <origin xyz="8.844601079e-06 0.01587795948 0.02002166332" rpy="1.5707963267948966 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.05654" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="0 0.02673 -0.0018" rpy="1.5707963267948966 0 0" />
+      <origin xyz="8.844601079e-06 0.01587795948 0.02002166332" rpy="1.5707963267948966 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.05654" />
       </geometry>
@@ -233,32 +233,32 @@
   </link>
   <link name="wrist_2_link">
     <inertial>
-      <origin xyz="0 0.01634 -0.0018" rpy="0 0 0" />
-      <mass value="1.219" />
-      <inertia ixx="0.00119858622813333" ixy="0" ixz="0" iyy="0.00089874432" iyz="0" izz="0.00119858622813333" />
+      <origin xyz="5.095316919e-07 0.01713607579 -0.004474519545" rpy="0 0 0" />
+      <mass value="1.198581417" />
+      <inertia ixx="3.52657436e-05" ixy="2.439877829e-06" ixz="1.066131084e-06" iyy="3.027155656e-05" iyz="-4.053836721e-06" izz="2.706921572e-05" />
     </inertial>
     <visual>
-      <origin xyz="0 0.02577 -0.0018" rpy="-1.5707963267948966 0 0" />
+      <origin xyz="5.095316919e-07 0.02656607579 -0.004474519545" rpy="-1.5707963267948966 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.04846" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="0 0.02577 -0.0018" rpy="-1.5707963267948966 0 0" />
+      <origin xyz="5.095316919e-07 0.02656607579 -0.004474519545" rpy="-1.5707963267948966 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.04846" />
       </geometry>
     </collision>
     <visual>
-      <origin xyz="0 -0.02673 -0.0018" rpy="-1.5707963267948966 0 0" />
+      <origin xyz="5.095316919e-07 -0.02593392421 -0.004474519545" rpy="-1.5707963267948966 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.05654" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="0 -0.02673 -0.0018" rpy="-1.5707963267948966 0 0" />
+      <origin xyz="5.095316919e-07 -0.02593392421 -0.004474519545" rpy="-1.5707963267948966 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.05654" />
       </geometry>
@@ -266,19 +266,19 @@
   </link>
   <link name="wrist_3_link">
     <inertial>
-      <origin xyz="0 0 -0.001159" rpy="0 0 0" />
-      <mass value="0.1879" />
-      <inertia ixx="8.84489143333333e-05" ixy="0" ixz="0" iyy="8.84489143333333e-05" iyz="0" izz="0.000138534912" />
+      <origin xyz="5.883977333e-06 -3.490495947e-05 -0.002490192128" rpy="0 0 0" />
+      <mass value="0.1864866008" />
+      <inertia ixx="7.109039739e-05" ixy="2.079291447e-05" ixz="-1.791656743e-05" iyy="6.23025295e-05" iyz="2.210056185e-05" izz="6.250420993e-05" />
     </inertial>
     <visual>
-      <origin xyz="0 0 -0.001159" rpy="0 0 0" />
+      <origin xyz="5.883977333e-06 -3.490495947e-05 -0.002490192128" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.035" />
       </geometry>
       <material name="ur5_smfc_grey" />
     </visual>
     <collision>
-      <origin xyz="0 0 -0.001159" rpy="0 0 0" />
+      <origin xyz="5.883977333e-06 -3.490495947e-05 -0.002490192128" rpy="0 0 0" />
       <geometry>
         <cylinder radius="0.0384" length="0.035" />
       </geometry>
@@ -303,7 +303,7 @@
     <axis xyz="0 0 1.0" />
     <limit lower="-6.28318530717959" upper="6.28318530717959" effort="150.0" velocity="3.14159265358979" />
     <dynamics damping="0" friction="0" />
-    <ur5_smfc:armature value="1.6328" />
+    <ur5_smfc:armature value="1.721295083" />
   </joint>
   <joint name="shoulder_lift_joint" type="revolute">
     <parent link="shoulder_link" />
@@ -312,7 +312,7 @@
     <axis xyz="0 0 1.0" />
     <limit lower="-6.28318530717959" upper="6.28318530717959" effort="150.0" velocity="3.14159265358979" />
     <dynamics damping="0" friction="0" />
-    <ur5_smfc:armature value="1.5144" />
+    <ur5_smfc:armature value="1.563919895" />
   </joint>
   <joint name="elbow_joint" type="revolute">
     <parent link="upper_arm_link" />
@@ -321,7 +321,7 @@
     <axis xyz="0 0 1.0" />
     <limit lower="-3.14159265358979" upper="3.14159265358979" effort="150.0" velocity="3.14159265358979" />
     <dynamics damping="0" friction="0" />
-    <ur5_smfc:armature value="1.8578" />
+    <ur5_smfc:armature value="1.915467239" />
   </joint>
   <joint name="wrist_1_joint" type="revolute">
     <parent link="forearm_link" />
@@ -330,7 +330,7 @@
     <axis xyz="0 0 1.0" />
     <limit lower="-6.28318530717959" upper="6.28318530717959" effort="28.0" velocity="3.14159265358979" />
     <dynamics damping="0" friction="0" />
-    <ur5_smfc:armature value="0.158" />
+    <ur5_smfc:armature value="0.1598447233" />
   </joint>
   <joint name="wrist_2_joint" type="revolute">
     <parent link="wrist_1_link" />
@@ -339,7 +339,7 @@
     <axis xyz="0 0 1.0" />
     <limit lower="-6.28318530717959" upper="6.28318530717959" effort="28.0" velocity="3.14159265358979" />
     <dynamics damping="0" friction="0" />
-    <ur5_smfc:armature value="0.1585" />
+    <ur5_smfc:armature value="0.1598032933" />
   </joint>
   <joint name="wrist_3_joint" type="revolute">
     <parent link="wrist_2_link" />
@@ -348,7 +348,7 @@
     <axis xyz="0 0 1.0" />
     <limit lower="-6.28318530717959" upper="6.28318530717959" effort="28.0" velocity="3.14159265358979" />
     <dynamics damping="0" friction="0" />
-    <ur5_smfc:armature value="0.1597" />
+    <ur5_smfc:armature value="0.1598026042" />
   </joint>
   <joint name="wrist_3-flange" type="fixed">
     <parent link="wrist_3_link" />

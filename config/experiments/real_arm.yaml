@@ -1,7 +1,7 @@
 # Trajectory 2 (r = 0.1 m, one revolution, as default.yaml) on a simulated UR5 that weighs
 # what the real one weighs: the plant is the parameter set ur5_identified (ur5_cb3
-# kinematics, Kufieta's Model C links, the rotor inertias 1.63, 1.51, 1.86, 0.158, 0.159,
-# 0.160 kg m^2 and the joint friction identified from the recorded arm; core.robot,
+# kinematics; the links, the rotor inertias 1.72, 1.56, 1.92, 0.160, 0.160, 0.160 kg m^2
+# and the joint friction identified from the recorded arm; core.robot,
 # docs/identification.md), and the controller's nominal model is the same set with the
 # paper's protocol: every element of M, C qd and G scaled by a factor drawn in [0.9, 1.1].
 # The SMFC here; real_arm_smc.yaml and real_arm_pd.yaml hold the baselines' gains.
@@ -9,13 +9,13 @@
 # Gains re-derived for this set by the rules of default.yaml (ur5_smfc.core.control):
 # theta0 = 0.5 m_min / dt with m_min the smallest diagonal of M(q) of ur5_identified over
 # the joint space (20000 uniform configurations, rotor inertia included, rounded down):
-# (1.79, 2.36, 2.38, 0.172, 0.161, 0.159) kg m^2 instead of (0.26, 0.95, 0.62, 0.1147,
+# (2.05, 2.35, 2.38, 0.172, 0.161, 0.159) kg m^2 instead of (0.26, 0.95, 0.62, 0.1147,
 # 0.10285, 0.100138); psi0 = 1.15 x the plant's Coulomb friction, now the identified
-# (6.278, 7.619, 6.491, 1.596) N m on joints 1 to 4 (joints 5 and 6 keep Kufieta's 0.7 and
+# (6.19, 7.578, 6.496, 1.597) N m on joints 1 to 4 (joints 5 and 6 keep Kufieta's 0.7 and
 # 0.65, so their psi0 is unchanged). Changed: theta0, theta_max (all joints), psi0, psi_max
 # (joints 1 to 4). Unchanged: lambda, rho, gamma, delta, the fuzzy partitions, switching,
 # feedforward. scripts/identify_dynamics.py prints them (report.md, "gains"; psi0 from the
-# unrounded fit, the same to 4 digits).
+# unrounded fit, the same to 3 digits).
 # Format: ur5_smfc.core.experiment.
 #
 #   scripts/simulate.py --config config/experiments/real_arm.yaml --out out/real_arm
@@ -27,7 +27,7 @@ name: real_arm
 dt_s: 0.001                        # controller, IK and plant period [s] (paper: 1 ms)
 
 robot:
-  parameter_set: ur5_identified    # ur5_cb3 DH, Model C links, identified rotor inertia and friction
+  parameter_set: ur5_identified    # ur5_cb3 DH, identified links, rotor inertia and friction
   # armature_kgm2 not given: the set's own, identified rotor inertias
 
 trajectory:
@@ -45,15 +45,15 @@ controller:
   # Initial consequents (not in the paper; ur5_smfc.core.control documents the choice).
   # Every rule of joint i starts at the same value, so the fuzzy outputs start at exactly
   # these gains; eq. (44) adapts each rule from there.
-  # psi0 = 1.15 x the Coulomb friction of ur5_identified (6.278, 7.619, 6.491, 1.596, 0.7,
+  # psi0 = 1.15 x the Coulomb friction of ur5_identified (6.19, 7.578, 6.496, 1.597, 0.7,
   # 0.65) N m [N m]:
-  psi0_nm: [7.2197, 8.76185, 7.46465, 1.8354, 0.805, 0.7475]
+  psi0_nm: [7.1185, 8.7147, 7.4704, 1.83655, 0.805, 0.7475]
   # theta0 = 0.5 m_i / dt, m_i the smallest diagonal inertia of joint i of ur5_identified
   # (rotor included) [N m s/rad]:
-  theta0_nm_s_rad: [895.0, 1180.0, 1190.0, 86.0, 80.5, 79.5]
+  theta0_nm_s_rad: [1025.0, 1175.0, 1190.0, 86.0, 80.5, 79.5]
   # Projection bounds of the adapted consequents (2 x the initial values):
-  psi_max_nm: [14.4394, 17.5237, 14.9293, 3.6708, 1.61, 1.495]
-  theta_max_nm_s_rad: [1790.0, 2360.0, 2380.0, 172.0, 161.0, 159.0]
+  psi_max_nm: [14.237, 17.4294, 14.9408, 3.6731, 1.61, 1.495]
+  theta_max_nm_s_rad: [2050.0, 2350.0, 2380.0, 172.0, 161.0, 159.0]
   switching: sign                  # sgn(s) as in eq. (28) ("saturation": sat(s / phi))
   boundary_layer_rad_s: [0.01, 0.01, 0.01, 0.01, 0.01, 0.01]   # phi, used with "saturation" only
   feedforward: sliding             # M_n (qdd_d + lambda edot) + C_n qd + G_n ("paper": M_n qdd_d)

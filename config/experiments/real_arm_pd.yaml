@@ -5,7 +5,7 @@ name: real_arm_pd
 dt_s: 0.001                        # controller, IK and plant period [s] (paper: 1 ms)
 
 robot:
-  parameter_set: ur5_identified    # ur5_cb3 DH, Model C links, identified rotor inertia and friction
+  parameter_set: ur5_identified    # ur5_cb3 DH, identified links, rotor inertia and friction
 
 trajectory:
   kind: paper_2                    # x = 0.37 + r cos(1.26 t), y = 0.37 + r sin(1.26 t), z = 0.05 t
@@ -16,8 +16,8 @@ controller:
   law: pd
   # tau = K_p e + K_d edot + G_n(q) (Table 3 baseline). K_d = real_arm.yaml's theta0 (re-derived
   # for ur5_identified), K_p = lambda K_d: the SMFC's linear part at lambda = 50.
-  kp_nm_rad: [44750.0, 59000.0, 59500.0, 4300.0, 4025.0, 3975.0]     # K_p [N m/rad]
-  kd_nm_s_rad: [895.0, 1180.0, 1190.0, 86.0, 80.5, 79.5]             # K_d [N m s/rad]
+  kp_nm_rad: [51250.0, 58750.0, 59500.0, 4300.0, 4025.0, 3975.0]     # K_p [N m/rad]
+  kd_nm_s_rad: [1025.0, 1175.0, 1190.0, 86.0, 80.5, 79.5]             # K_d [N m s/rad]
 
 uncertainty:
   seed: 0                          # draws the scale factors of M_n, C_n qd, G_n once

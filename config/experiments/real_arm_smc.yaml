@@ -6,7 +6,7 @@ name: real_arm_smc
 dt_s: 0.001                        # controller, IK and plant period [s] (paper: 1 ms)
 
 robot:
-  parameter_set: ur5_identified    # ur5_cb3 DH, Model C links, identified rotor inertia and friction
+  parameter_set: ur5_identified    # ur5_cb3 DH, identified links, rotor inertia and friction
 
 trajectory:
   kind: paper_2                    # x = 0.37 + r cos(1.26 t), y = 0.37 + r sin(1.26 t), z = 0.05 t
@@ -19,9 +19,9 @@ controller:
   # K and K_d are real_arm.yaml's psi0 and theta0 (re-derived for ur5_identified), so that the
   # two laws differ only in structure; phi = K / K_d, so the gain inside the layer is 2 K_d.
   lambda: 50.0                     # [1/s], the same surface as the SMFC
-  switching_gain_nm: [7.2197, 8.76185, 7.46465, 1.8354, 0.805, 0.7475]          # K [N m]
-  boundary_layer_rad_s: [0.008067, 0.007425, 0.006273, 0.021342, 0.01, 0.009403]  # phi [rad/s]
-  linear_gain_nm_s_rad: [895.0, 1180.0, 1190.0, 86.0, 80.5, 79.5]               # K_d [N m s/rad]
+  switching_gain_nm: [7.1185, 8.7147, 7.4704, 1.83655, 0.805, 0.7475]          # K [N m]
+  boundary_layer_rad_s: [0.006945, 0.007417, 0.006278, 0.021355, 0.01, 0.009403]  # phi [rad/s]
+  linear_gain_nm_s_rad: [1025.0, 1175.0, 1190.0, 86.0, 80.5, 79.5]               # K_d [N m s/rad]
 
 uncertainty:
   seed: 0                          # draws the scale factors of M_n, C_n qd, G_n once

@@ -3,11 +3,11 @@
 :func:`robot_parameters` gives a named set (:data:`PARAMETER_SET_NAMES`): ``paper`` (the
 DH values of the paper's eq. 6), ``ur5_cb3`` (the official UR5 CB3 values),
 ``kufieta_model_c`` (Kufieta's 2014 model, the dynamics the paper uses) and
-``ur5_identified`` (``ur5_cb3`` kinematics with the rotor inertias and joint friction
-identified from the recorded real arm, :data:`UR5_IDENTIFIED_ARMATURE_KGM2`,
-:data:`UR5_IDENTIFIED_FRICTION`). Every set has Model C's links (inertia tensors computed
-from homogeneous cylinders, never typed in), the plant's friction (which the controller
-never sees) and the UR5 CB3 limits. The rotor inertia ``armature_kgm2`` (0.1 kg m^2 a joint
+``ur5_identified`` (``ur5_cb3`` kinematics with the links, rotor inertias and joint friction
+identified from the recorded real arm, :func:`ur5_identified_links`,
+:data:`UR5_IDENTIFIED_ARMATURE_KGM2`, :data:`UR5_IDENTIFIED_FRICTION`). The other sets have
+Model C's links (inertia tensors computed from homogeneous cylinders, never typed in); every
+set has the plant's friction (which the controller never sees) and the UR5 CB3 limits. The rotor inertia ``armature_kgm2`` (0.1 kg m^2 a joint
 by default, :data:`DEFAULT_ARMATURE_KGM2`; 0: Kufieta's rigid-body model) is part of M(q).
 :func:`robot_from_config` reads an experiment's ``robot`` section.
 
@@ -38,6 +38,7 @@ __all__ = [
     "JointLimits",
     "RobotParameters",
     "kufieta_model_c_links",
+    "ur5_identified_links",
     "robot_parameters",
     "robot_from_config",
 ]
@@ -392,27 +393,69 @@ _UR5_LIMITS = JointLimits(
 )
 
 
-#: Rotor inertia of the ``ur5_identified`` set [kg m^2]: least squares of the real UR5's
-#: target torque ``log_m_target`` minus the rigid-body torque (``ur5_cb3`` kinematics, Model C
-#: links) on diag(qdd_target), both recorded movements of ``shared/data/ur5_recorded``
+#: The ``ur5_identified`` links (the UR controller's own model of the arm): every link's
+#: inertial parameters and the rotor inertias fitted to the real UR5's target torque
+#: ``log_m_target`` at its target motion, both recorded movements of ``shared/data/ur5_recorded``
 #: (Movement_No1, Movement_No7_Acc_slow_Verify_Model_short; 5,714 samples at 125 Hz),
-#: ``scripts/identify_dynamics.py``. 95 % intervals (Newey-West, 1 s window): 1.575-1.691,
-#: 1.493-1.535, 1.840-1.875, 0.1564-0.1596, 0.1580-0.1589, 0.1597-0.1598. About a harmonic
+#: ``scripts/identify_dynamics.py``: of the 66 standard parameters (10 a link and one rotor
+#: inertia a joint) 40 base combinations are identifiable (condition number 18.4, unit-norm
+#: columns); the full set is the physically consistent one (every link's pseudo-inertia
+#: positive definite: Wensing, Kim and Slotine, RA-L 2017) nearest to Kufieta's Model C
+#: within 1 % of the best consistent fit's mean squared error (RMS 2.5e-4 N m; fitted on one
+#: movement, the other within 9.2e-4 N m RMS on every joint). Model C decides what the data
+#: cannot see (link 1's mass and centre of mass, link 2's mass, ...). Per link, in its DH
+#: frame: (mass [kg], centre of mass [m], inertia about the centre of mass [kg m^2] as xx, yy,
+#: zz, xy, xz, yz). ``docs/identification.md`` has the method, intervals and residuals.
+_UR5_IDENTIFIED_LINK_DATA: tuple[tuple[float, tuple[float, float, float], tuple[float, ...]], ...] = (
+    (3.700000002, (0.0, -0.02561000009, 0.001929999997),
+     (0.006676382326, 0.006418038576, 0.006676382326, 0.0, 0.0, -1.090486224e-12)),
+    (8.393000013, (0.2108168479, 6.729754147e-07, 0.1133599997),
+     (0.1836707968, 0.1815120988, 0.3492329874, -0.0003000768583, -0.00177694512, -3.560950727e-05)),
+    (2.561259278, (0.1021975831, 3.463439513e-06, 0.02892057302),
+     (0.00111747377, 0.001130077585, 0.0004002123947, 0.000143439438, 1.123919848e-05, 1.779545258e-05)),
+    (0.9306124093, (8.844601079e-06, 0.02002166332, 0.02719204052),
+     (0.001362124307, 0.0004186873902, 0.000973857185, -2.83898188e-05, 2.361081332e-05, 0.0005964014382)),
+    (1.198581417, (5.095316919e-07, 0.004474519545, 0.01713607579),
+     (3.52657436e-05, 2.706921572e-05, 3.027155656e-05, -1.066131084e-06, 2.439877829e-06, 4.053836721e-06)),
+    (0.1864866008, (5.883977333e-06, -3.490495947e-05, -0.002490192128),
+     (7.109039739e-05, 6.23025295e-05, 6.250420993e-05, 2.079291447e-05, -1.791656743e-05, 2.210056185e-05)),
+)
+
+
+def ur5_identified_links() -> tuple[LinkInertia, ...]:
+    """The identified links 1..6 (:data:`_UR5_IDENTIFIED_LINK_DATA`), each with Model C's
+    cylinders as its geometry only (the URDF's visuals): their masses and tensors are not these."""
+    out = []
+    for (mass, com, (ixx, iyy, izz, ixy, ixz, iyz)), geometry in zip(
+        _UR5_IDENTIFIED_LINK_DATA, kufieta_model_c_links(), strict=True
+    ):
+        inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        out.append(LinkInertia(mass_kg=mass, com_m=np.array(com), inertia_kgm2=inertia, cylinders=geometry.cylinders))
+    return tuple(out)
+
+
+#: Rotor inertia of the ``ur5_identified`` set [kg m^2], fitted with its links (above). The
+#: unconstrained least squares of the base parameters gives I_3 1.9155 (95 %, Newey-West:
+#: 1.9153-1.9157), I_4 0.15984 (0.15971-0.15997), I_5 0.15987 (0.15981-0.15992), I_6 0.15989
+#: (0.15983-0.15995); the consistent set's I_5 and I_6 sit 6e-5 lower (wrist 3 is at the
+#: consistency margin). I_1 and I_2 are identifiable only together with link inertias (I_1
+#: with link 1's about the base axis, where Model C decides the split). About a harmonic
 #: drive's ratio squared (100^2) times a UR motor's rotor inertia.
-UR5_IDENTIFIED_ARMATURE_KGM2: tuple[float, ...] = (1.6328, 1.5144, 1.8578, 0.1580, 0.1585, 0.1597)
+UR5_IDENTIFIED_ARMATURE_KGM2: tuple[float, ...] = (
+    1.721295083, 1.563919895, 1.915467239, 0.1598447233, 0.1598032933, 0.1598026042)
 
 #: Joint friction of the ``ur5_identified`` plant (``kufieta`` form: dead zone 0.02 rad/s, then
 #: F_c sign(v) + F_v v_dz). Joints 1 to 4: fitted with the torque constants from the motor
 #: currents ``log_i_actual`` against the identified model's torque, samples with
 #: |qd| > 0.05 rad/s of both movements (speeds up to 1.06 rad/s: beyond that F_v is an
-#: extrapolation); 95 % intervals F_c 5.96-6.59, 7.07-8.17, 6.13-6.85, 1.43-1.77 N m, F_v
-#: 6.77-7.81, 9.29-12.21, 7.20-8.75, 0.56-0.88 N m s/rad; torque constants 8.33, 10.57, 10.22,
-#: 6.29 N m/A. Joints 5 and 6 are not identified (their model torque, RMS 0.16 and 0.08 N m,
-#: is too small against their friction to fix the torque constant: the two movements give
-#: k = 5.8 and 21.4, 4.7 and 7.6 N m/A): they keep Kufieta's F = 0.7 and 0.65.
+#: extrapolation); 95 % intervals F_c 5.89-6.49, 7.03-8.13, 6.14-6.85, 1.43-1.77 N m, F_v
+#: 6.72-7.84, 9.35-12.27, 7.19-8.74, 0.56-0.88 N m s/rad; torque constants 8.26, 10.57, 10.22,
+#: 6.29 N m/A. Joints 5 and 6 are not identified (their model torque is too small against
+#: their friction to fix the torque constant: the two movements alone disagree on k by a
+#: factor of up to 3.7): they keep Kufieta's F = 0.7 and 0.65.
 UR5_IDENTIFIED_FRICTION = FrictionParameters(
-    coulomb_nm=(6.278, 7.619, 6.491, 1.596, 0.7, 0.65),
-    viscous_nms=(7.290, 10.748, 7.976, 0.719, 0.7, 0.65),
+    coulomb_nm=(6.19, 7.578, 6.496, 1.597, 0.7, 0.65),
+    viscous_nms=(7.277, 10.806, 7.969, 0.72, 0.7, 0.65),
     dead_zone_rad_s=0.02,
 )
 
@@ -428,12 +471,12 @@ _SETS: dict[str, tuple[str, FrictionParameters, tuple[float, ...]]] = {
 def robot_parameters(name: str = "paper", armature_kgm2: float | np.ndarray | None = None) -> RobotParameters:
     """The named parameter set: ``"paper"``, ``"ur5_cb3"``, ``"kufieta_model_c"`` or ``"ur5_identified"``.
 
-    The kinematics differ between sets; every set has Kufieta's Model C links and the UR5
-    CB3 limits. ``paper``, ``ur5_cb3`` and ``kufieta_model_c`` share Kufieta's plant
-    friction and a rotor inertia of 0.1 kg m^2 a joint; ``ur5_identified`` has the
-    ``ur5_cb3`` kinematics and the rotor inertias and friction identified from the recorded
-    real UR5 (:data:`UR5_IDENTIFIED_ARMATURE_KGM2`, :data:`UR5_IDENTIFIED_FRICTION`, which
-    say from which data and how). ``armature_kgm2`` (a number or six) [kg m^2] replaces the
+    The kinematics differ between sets; every set has the UR5 CB3 limits. ``paper``,
+    ``ur5_cb3`` and ``kufieta_model_c`` share Kufieta's Model C links, his plant friction and
+    a rotor inertia of 0.1 kg m^2 a joint; ``ur5_identified`` has the ``ur5_cb3`` kinematics
+    and the links, rotor inertias and friction identified from the recorded real UR5
+    (:func:`ur5_identified_links`, :data:`UR5_IDENTIFIED_ARMATURE_KGM2`,
+    :data:`UR5_IDENTIFIED_FRICTION`, which say from which data and how). ``armature_kgm2`` (a number or six) [kg m^2] replaces the
     set's rotor inertia; None keeps it; 0 gives Kufieta's rigid-body model exactly.
 
     Raises:
@@ -447,7 +490,7 @@ def robot_parameters(name: str = "paper", armature_kgm2: float | np.ndarray | No
     return RobotParameters(
         name=name,
         dh=DhParameters(d_m=d, a_m=a, alpha_rad=_ALPHA),
-        links=kufieta_model_c_links(),
+        links=ur5_identified_links() if name == "ur5_identified" else kufieta_model_c_links(),
         friction=friction,
         armature_kgm2=np.broadcast_to(np.asarray(armature, dtype=float), (N_JOINTS,)),
     )
