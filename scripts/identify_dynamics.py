@@ -1,26 +1,32 @@
 #!/usr/bin/env python3
-"""Identify the UR5's rotor inertias and joint friction from the recorded real arm.
+"""Identify the UR5's dynamic model (base parameters, a physically consistent full set) and its
+friction from the recorded real arm.
 
     identify_dynamics.py [--data DIR] [--out DIR] [--no-figures]
 
 Reads every movement under ``--data`` (default ``../shared/data/ur5_recorded`` beside the
-repository), fits by linear least squares (``ur5_smfc.analysis.identification``):
+repository), and fits (``ur5_smfc.analysis.identification``, ``.inertial_parameters``), on
+the controller's target motion and target torque ``log_m_target``:
 
-- one rotor inertia a joint, from the controller's target torque ``log_m_target`` against
-  the rigid-body torque of ``ur5_cb3`` kinematics and Kufieta's Model C links at the
-  targets, cross-validated leaving one movement out;
+- the base parameters of the chain (10 inertial parameters a link plus one rotor inertia a
+  joint, reduced by QR with column pivoting): ordinary least squares, Newey-West intervals,
+  condition number;
+- a physically consistent full set (every link's pseudo-inertia positive definite, rotor
+  inertias >= 0): LMI-constrained least squares with a prior toward Kufieta's Model C in
+  the directions the data leave free; this is the parameter set ``ur5_identified``;
+- both cross-validated leaving one movement out, against the rotor-only fit on Model C links
+  (the previous ``ur5_identified``) and the 0.1 kg m^2 default;
 - the torque constant and friction of each joint, from the motor currents ``log_i_actual``
   against the identified model's torque, kept only where the data support them;
-- a diagnostic: the controller's own model (every base inertial parameter), to show what
-  the Model C links leave, and a bang-bang probe at 25 rad/s^2 against it;
+- a bang-bang probe at 25 rad/s^2 against the base-parameter model (fast motion);
 
-and writes ``--out`` (default ``out/identification``): ``ur5_identified.yaml`` (the
-parameter set with its 95 % intervals), ``report.md`` and ``report.json`` (RMS per joint
-before and after, coefficients with intervals, cross-validation, the friction decisions, the
-inertia-dependent gains of the set) and ``figures/*.png`` (recorded against model torque
-and current over time, cross-validation bars). A short summary goes to stdout.
+and writes ``--out`` (default ``out/identification``): ``ur5_identified.yaml`` (the set, its
+intervals and method), ``report.md`` and ``report.json`` (everything above, the physical
+consistency checks, the inertia-dependent gains of the set) and ``figures/*.png``
+(recorded against model torque, the residuals per joint over time, the motor currents, the
+cross-validation bars). A short summary goes to stdout.
 
-Exit status: 0 done; 2 no recorded movements, or a malformed log.
+Exit status: 0 done; 2 no recorded movements, a malformed log, or a fit that failed.
 """
 
 from __future__ import annotations
@@ -42,22 +48,34 @@ import yaml  # noqa: E402
 
 from ur5_smfc.analysis.bag_figures import save_figure  # noqa: E402
 from ur5_smfc.analysis.identification import (  # noqa: E402
+    FULL_PARAMETER_NAMES,
     FrictionCriteria,
     FrictionDecision,
     IdentificationError,
     assess_friction,
     bang_bang_states,
     batch_inverse_dynamics,
+    cross_validate_consistent,
     cross_validate_rotor_inertia,
+    fit_base_parameters,
     fit_controller_model,
     fit_rotor_inertia,
     friction_regressor,
-    inertia_mismatch,
+    identify_consistent_model,
     minimum_diagonal_inertia,
+    model_base_parameters,
     rms,
+    smallest_mass_matrix_eigenvalue,
+    standard_parameters,
     target_torque_error,
 )
-from ur5_smfc.analysis.identification_figures import cross_validation_figure, current_figure, torque_figure  # noqa: E402
+from ur5_smfc.analysis.identification_figures import (  # noqa: E402
+    cross_validation_figure,
+    current_figure,
+    residual_figure,
+    torque_figure,
+)
+from ur5_smfc.analysis.inertial_parameters import N_LINK_PARAMETERS, ConsistentFitSettings, link_consistency  # noqa: E402
 from ur5_smfc.analysis.ur5_logs import RecordedDataError, RecordedMovement, load_movement, movement_dirs  # noqa: E402
 from ur5_smfc.core.model import Ur5Model  # noqa: E402
 from ur5_smfc.core.robot import DEFAULT_ARMATURE_KGM2, N_JOINTS, FrictionParameters, robot_parameters  # noqa: E402
@@ -66,6 +84,14 @@ ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_DATA = ROOT.parent / "shared" / "data" / "ur5_recorded"
 DEFAULT_OUT = ROOT / "out" / "identification"
 EXIT_DATA = 2
+
+#: The physical-consistency check of M(q): configurations and seed.
+MASS_MATRIX_SAMPLES = 10000
+MASS_MATRIX_SEED = 0
+#: Names of the models compared in the report.
+MODEL_C_01 = "Model C, 0.1 kg m^2"
+ROTOR_ONLY = "Model C + fitted rotor inertia"
+IDENTIFIED = "ur5_identified"
 
 #: The bang-bang probe: acceleration [rad/s^2], duration [s] (peak 3 rad/s), start every [s].
 PROBE_ACCEL_RAD_S2 = 25.0
@@ -142,20 +168,48 @@ def _probe(reference: Any, models: dict[str, Ur5Model], movements: list[Recorded
     return out
 
 
-def identify(movements: list[RecordedMovement], criteria: FrictionCriteria) -> dict[str, Any]:
+def _sig(x: Any, digits: int = 10) -> list[float]:
+    """Values rounded to ``digits`` significant digits (the parameter file's numbers)."""
+    return [float(f"{float(v):.{digits}g}") for v in np.asarray(x, dtype=float).ravel()]
+
+
+def _link_record(link: Any, pi: np.ndarray, length_scale_m: float) -> dict[str, Any]:
+    c = link_consistency(pi, length_scale_m)
+    i = link.inertia_kgm2
+    return {
+        "mass_kg": _sig(link.mass_kg)[0],
+        "com_m": _sig(link.com_m),
+        # about the centre of mass, DH link-frame axes: xx, yy, zz, xy, xz, yz
+        "inertia_kgm2": _sig([i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]]),
+        "principal_moments_kgm2": _sig(c.principal_moments_kgm2, 4),
+        "triangle_margin_kgm2": _sig(c.triangle_margin_kgm2, 4)[0],
+        "pseudo_inertia_min_eigenvalue_kg": _sig(c.pseudo_inertia_min_eigenvalue, 4)[0],
+        "consistent": c.consistent,
+    }
+
+
+def identify(movements: list[RecordedMovement], criteria: FrictionCriteria,
+             settings: ConsistentFitSettings) -> dict[str, Any]:
     """Every fit and figure's data, JSON-ready (plus the objects the figures need under ``_``)."""
-    kinematics = robot_parameters("ur5_cb3")
-    est = fit_rotor_inertia(movements, kinematics, criteria.hac_window_s)
-    folds = cross_validate_rotor_inertia(movements, kinematics, DEFAULT_ARMATURE_KGM2, criteria.hac_window_s)
-    fitted_model = Ur5Model(est.with_parameters(kinematics))
-    decisions = [assess_friction(movements, fitted_model, j, criteria) for j in range(N_JOINTS)]
+    kinematics = robot_parameters("ur5_cb3")  # ur5_cb3 DH, Kufieta's Model C links (the prior)
+    rigid_model = Ur5Model(robot_parameters("ur5_cb3", armature_kgm2=0.0))
+    # -- base parameters (ordinary least squares)
+    base = fit_base_parameters(movements, kinematics, criteria.hac_window_s)
+    controller = fit_controller_model(movements, kinematics)
+    # -- the physically consistent full set, then its friction from the currents
+    consistent = identify_consistent_model(movements, kinematics, kinematics, settings, name="ur5_identified")
+    ident_model = Ur5Model(consistent.params)
+    decisions = [assess_friction(movements, ident_model, j, criteria) for j in range(N_JOINTS)]
     friction = _friction_set(decisions, kinematics.friction, criteria.dead_zone_rad_s)
-    # The fitted set: what ur5_identified is when this runs on the shared data.
-    fitted_set = dataclasses.replace(est.with_parameters(kinematics), name="ur5_identified", friction=friction)
-    rigid = Ur5Model(robot_parameters("ur5_cb3", armature_kgm2=0.0))
-    shipped_before = Ur5Model(robot_parameters("ur5_cb3"))
-    shipped = robot_parameters("ur5_identified")
-    fitted_identified = Ur5Model(fitted_set)
+    fitted_set = dataclasses.replace(consistent.params, friction=friction)
+    fitted_model = Ur5Model(fitted_set)
+    # -- the comparisons: Model C with 0.1 kg m^2, Model C with the fitted rotor inertias
+    rotor = fit_rotor_inertia(movements, kinematics, criteria.hac_window_s)
+    rotor_model = Ur5Model(rotor.with_parameters(kinematics))
+    model_c = Ur5Model(robot_parameters("ur5_cb3"))
+    models = {MODEL_C_01: model_c, ROTOR_ONLY: rotor_model, IDENTIFIED: fitted_model}
+    rotor_folds = cross_validate_rotor_inertia(movements, kinematics, DEFAULT_ARMATURE_KGM2, criteria.hac_window_s)
+    folds = cross_validate_consistent(movements, kinematics, kinematics, settings)
     in_sample = {}
     for mv in movements:
         in_sample[mv.name] = {
@@ -164,56 +218,89 @@ def identify(movements: list[RecordedMovement], criteria: FrictionCriteria) -> d
             "qdd_target_max_rad_s2": _list(np.max(np.abs(mv["qdd_target"]), axis=0), 3),
             "qd_target_max_rad_s": _list(np.max(np.abs(mv["qd_target"]), axis=0), 3),
             "rms_m_target_nm": _list(rms(mv["m_target"]), 4),
-            "rms_error_armature_0_nm": _list(rms(target_torque_error(rigid, mv)), 4),
-            "rms_error_armature_0.1_nm": _list(rms(target_torque_error(shipped_before, mv)), 4),
-            "rms_error_ur5_identified_nm": _list(rms(target_torque_error(fitted_identified, mv)), 4),
+            "rms_error_nm": {name: _list(rms(target_torque_error(m, mv)), 6) for name, m in models.items()},
+            "rms_error_base_parameters_nm": _list(rms(controller.torque(mv["q_target"], mv["qd_target"],
+                                                                        mv["qdd_target"]) - mv["m_target"]), 6),
         }
-    ci = est.confidence_intervals()
-    ctrl = fit_controller_model(movements, kinematics)
-    ctrl_folds = {}
-    for k, held in enumerate(movements):
-        train = movements[:k] + movements[k + 1:]
-        cm = fit_controller_model(train, kinematics)
-        err = cm.torque(held["q_target"], held["qd_target"], held["qdd_target"]) - held["m_target"]
-        ctrl_folds[held.name] = _list(rms(err), 5)
-    configs = np.vstack([mv["q_target"][:: max(1, len(mv.t_s) // 60)] for mv in movements])
-    mismatch = inertia_mismatch(ctrl, fitted_identified, configs)
-    diag = np.einsum("nii->ni", mismatch)
-    off = np.abs(mismatch - np.einsum("ni,ij->nij", diag, np.eye(N_JOINTS)))
-    probe = _probe(ctrl, {"armature 0.1": shipped_before, "ur5_identified": fitted_identified}, movements)
+    # -- physical consistency of the set
+    pi = standard_parameters(fitted_set)
+    links = [_link_record(link, pi[N_LINK_PARAMETERS * i: N_LINK_PARAMETERS * (i + 1)], settings.length_scale_m)
+             for i, link in enumerate(fitted_set.links)]
+    low, defect = smallest_mass_matrix_eigenvalue(fitted_set, MASS_MATRIX_SAMPLES, MASS_MATRIX_SEED)
+    beta_set = base.base.base(pi)
+    ci = base.fit.confidence_intervals()
+    inside = (beta_set >= ci[:, 0]) & (beta_set <= ci[:, 1])
+    # -- the fast-motion probe against the base-parameter model
+    probe = _probe(controller, models, movements)
+    # -- the gains of the set
     m_min = minimum_diagonal_inertia(fitted_set)
     m_design = [_round_down(float(v)) for v in m_min]  # as the default gains' m_min
     theta0 = [round(0.5 * m / DESIGN_DT_S, 6) for m in m_design]
     psi0 = [round(PSI0_PER_COULOMB * float(c), 6) for c in friction.coulomb_nm]
+    # -- the shipped set against this fit
+    shipped = robot_parameters("ur5_identified")
+    diff = standard_parameters(shipped) - pi
+    shipped_model = Ur5Model(shipped)
+    torque_diff = max(float(np.max(np.abs(batch_inverse_dynamics(shipped_model, mv["q_target"], mv["qd_target"],
+                                                                     mv["qdd_target"])
+                                             - batch_inverse_dynamics(fitted_model, mv["q_target"], mv["qd_target"],
+                                                                      mv["qdd_target"])))) for mv in movements)
+    kinds = {"mass_kg": [0], "first_moment_kgm": [1, 2, 3], "inertia_kgm2": list(range(4, 10))}
+    fit = consistent.fit
     report = {
-        "schema": "ur5_smfc.identification/1",
+        "schema": "ur5_smfc.identification/2",
         "movements": [mv.name for mv in movements],
         "kinematics": "ur5_cb3",
-        "links": "kufieta_model_c",
-        "rotor_inertia": {
-            "armature_kgm2": _list(est.armature_kgm2, 4),
-            "ci95_kgm2": [_list(r, 4) for r in ci],
-            "standard_error_newey_west_kgm2": _list([f.standard_errors()[0] for f in est.fits], 5),
-            "standard_error_white_kgm2": _list([math.sqrt(f.covariance_white[0, 0]) for f in est.fits], 5),
-            "newey_west_window_samples": est.fits[0].hac_lag,
-            "samples": est.fits[0].n_samples,
-            "residual_rms_nm": _list([f.residual_rms for f in est.fits], 4),
-            "per_movement_kgm2": {
-                f.trained_on[0]: _list(f.armature_kgm2, 4) for f in folds if len(f.trained_on) == 1
-            },
+        "prior": "kufieta_model_c links",
+        "base_parameters": {
+            "count": base.base.rank,
+            "full_parameters": len(FULL_PARAMETER_NAMES),
+            "names": list(base.fit.names),
+            "expressions": list(base.base.expressions()),
+            "values": _sig(base.fit.coefficients, 8),
+            "ci95": [_sig(r, 6) for r in ci],
+            "standard_error_newey_west": _sig(base.fit.standard_errors(), 4),
+            "standard_error_white": _sig(np.sqrt(np.diag(base.fit.covariance_white)), 4),
+            "newey_west_window_samples": base.fit.hac_lag,
+            "rows": base.fit.n_samples,
+            "condition_number_scaled": round(base.fit.condition_number, 3),
+            "condition_number_raw": round(base.condition_number_raw, 2),
+            "residual_rms_nm": _sig(base.fit.residual_rms, 4)[0],
+        },
+        "consistent_set": {
+            "method": "LMI-constrained least squares (Wensing, Kim and Slotine 2017), two stages: best fit, then "
+                      "the set closest to Model C within the fit tolerance",
+            "settings": dataclasses.asdict(settings),
+            "solver_status": list(fit.status),
+            "rms_best_nm": _sig(fit.rms_best_nm, 4)[0],
+            "rms_nm": _sig(fit.rms_nm, 4)[0],
+            "prior_distance": _sig(fit.prior_distance, 4)[0],
+            "links": links,
+            "armature_kgm2": _sig(fitted_set.armature_kgm2),
+            "base_parameters_within_ci95": int(np.sum(inside)),
+            "base_parameters_outside_ci95": [base.fit.names[k] for k in np.flatnonzero(~inside)],
+            "mass_matrix": {"configurations": MASS_MATRIX_SAMPLES, "seed": MASS_MATRIX_SEED,
+                            "min_eigenvalue_kgm2": _sig(low, 6)[0], "max_defect": _sig(defect, 3)[0]},
         },
         "cross_validation": [
             {
                 "held_out": f.held_out,
                 "trained_on": list(f.trained_on),
-                "armature_kgm2": _list(f.armature_kgm2, 4),
-                "rms_armature_0_nm": _list(f.rms_rigid_nm, 4),
-                "rms_armature_0.1_nm": _list(f.rms_before_nm, 4),
-                "rms_after_nm": _list(f.rms_after_nm, 4),
+                "rms_consistent_nm": _list(f.rms_held_out_nm, 6),
+                "rms_consistent_train_nm": _list(f.rms_train_nm, 6),
+                "rms_base_parameters_nm": _list(f.rms_base_held_out_nm, 6),
+                "rms_rotor_only_nm": _list(r.rms_after_nm, 4),
+                "rms_armature_0.1_nm": _list(r.rms_before_nm, 4),
+                "rms_armature_0_nm": _list(r.rms_rigid_nm, 4),
+                "solver_status": list(f.model.fit.status),
             }
-            for f in folds
+            for f, r in zip(folds, rotor_folds, strict=True)
         ],
         "in_sample": in_sample,
+        "rotor_only": {
+            "armature_kgm2": _list(rotor.armature_kgm2, 4),
+            "ci95_kgm2": [_list(r, 4) for r in rotor.confidence_intervals()],
+        },
         "friction": {
             "criteria": {k: getattr(criteria, k) for k in criteria.__dataclass_fields__},
             "joints": [
@@ -234,24 +321,11 @@ def identify(movements: list[RecordedMovement], criteria: FrictionCriteria) -> d
                 }
                 for d in decisions
             ],
-            "set": {"coulomb_nm": _list(friction.coulomb_nm, 4), "viscous_nms": _list(friction.viscous_nms, 4),
+            "set": {"coulomb_nm": _list(friction.coulomb_nm, 3), "viscous_nms": _list(friction.viscous_nms, 3),
                     "dead_zone_rad_s": friction.dead_zone_rad_s},
         },
-        "controller_model": {
-            "base_parameters": int(len(ctrl.columns)),
-            "condition_number": round(ctrl.fit.condition_number, 2),
-            "residual_rms_nm": round(ctrl.fit.residual_rms, 6),
-            "held_out_rms_nm": ctrl_folds,
-            "mass_matrix_mismatch_kgm2": {
-                "configurations": int(len(configs)),
-                "diagonal_mean": _list(diag.mean(axis=0), 4),
-                "diagonal_min": _list(diag.min(axis=0), 4),
-                "diagonal_max": _list(diag.max(axis=0), 4),
-                "off_diagonal_max_abs": round(float(off.max()), 4),
-            },
-            "bang_bang_probe": {"accel_rad_s2": PROBE_ACCEL_RAD_S2, "duration_s": PROBE_DURATION_S,
-                                "every_s": PROBE_EVERY_S, "rms_error_nm": probe},
-        },
+        "bang_bang_probe": {"accel_rad_s2": PROBE_ACCEL_RAD_S2, "duration_s": PROBE_DURATION_S,
+                            "every_s": PROBE_EVERY_S, "reference": "the base-parameter model", "rms_error_nm": probe},
         "gains": {
             "m_min_kgm2": _list(m_min, 6),
             "m_min_design_kgm2": m_design,
@@ -263,28 +337,37 @@ def identify(movements: list[RecordedMovement], criteria: FrictionCriteria) -> d
             "pd_kp_nm_rad": [round(LAMBDA_PER_S * t, 6) for t in theta0],
         },
         "shipped_set_matches_fit": {
-            "armature_max_abs_difference_kgm2": round(float(np.max(np.abs(shipped.armature_kgm2 - est.armature_kgm2))), 6),
+            **{f"{k}_max_abs_difference": _sig(max(float(np.max(np.abs(diff[[N_LINK_PARAMETERS * i + j for i in
+                                                                               range(N_JOINTS)]]))) for j in idx), 3)[0]
+               for k, idx in kinds.items()},
+            "armature_max_abs_difference_kgm2": _sig(np.max(np.abs(diff[N_LINK_PARAMETERS * N_JOINTS:])), 3)[0],
+            "torque_max_abs_difference_nm": _sig(torque_diff, 3)[0],
             "friction_max_abs_difference_nm": round(float(max(
                 np.max(np.abs(shipped.friction.coulomb_nm - friction.coulomb_nm)),
                 np.max(np.abs(shipped.friction.viscous_nms - friction.viscous_nms)),
             )), 6),
         },
     }
-    report["_"] = {"est": est, "folds": folds, "decisions": decisions, "fitted": fitted_model,
-                   "models": {"armature 0.1": shipped_before, "ur5_identified": fitted_identified}}
+    report["_"] = {"folds": folds, "rotor_folds": rotor_folds, "decisions": decisions, "fitted": fitted_model,
+                   "models": models}
     return report
 
 
 def parameter_file(report: dict[str, Any]) -> dict[str, Any]:
     """The ``ur5_identified.yaml`` content: the set's numbers and where they came from."""
-    rot, fr = report["rotor_inertia"], report["friction"]
+    cs, fr, bp = report["consistent_set"], report["friction"], report["base_parameters"]
     return {
         "parameter_set": "ur5_identified",
         "kinematics": report["kinematics"],
-        "links": report["links"],
         "data": report["movements"],
-        "armature_kgm2": rot["armature_kgm2"],
-        "armature_ci95_kgm2": rot["ci95_kgm2"],
+        "method": cs["method"],
+        "settings": cs["settings"],
+        "prior": report["prior"],
+        "links": [{k: link[k] for k in ("mass_kg", "com_m", "inertia_kgm2")} for link in cs["links"]],
+        "links_frame": "each link in its DH frame; inertia about the centre of mass, components xx yy zz xy xz yz",
+        "armature_kgm2": cs["armature_kgm2"],
+        "base_parameters": {"count": bp["count"], "condition_number_scaled": bp["condition_number_scaled"],
+                            "names": bp["names"], "values": bp["values"], "ci95": bp["ci95"]},
         "friction": {
             "model": "kufieta (dead zone, then F_c sign(v) + F_v v_dz)",
             "dead_zone_rad_s": fr["set"]["dead_zone_rad_s"],
@@ -301,36 +384,53 @@ def parameter_file(report: dict[str, Any]) -> dict[str, Any]:
 
 def report_markdown(report: dict[str, Any], figures: list[str]) -> str:
     """``report.md``."""
-    rot, cv, fr, cm, g = (report[k] for k in ("rotor_inertia", "cross_validation", "friction", "controller_model", "gains"))
-    lines = ["# Rotor inertia and friction of the UR5, identified from the recorded arm", ""]
-    lines += [f"Data: {', '.join(report['movements'])}. Model: `ur5_cb3` kinematics, Kufieta's Model C links. "
-              "Torques compared at the controller's targets (q, qd, qdd) with `log_m_target`.", ""]
-    lines += ["## Rotor inertia (least squares on diag(qdd_target), both movements)", "", _JOINT_HEADER]
-    lines.append(_row("I [kg m^2]", rot["armature_kgm2"], "{:.4f}"))
-    lines.append("| 95 % interval (Newey-West) | " + " | ".join(f"{a:.4f} to {b:.4f}" for a, b in rot["ci95_kgm2"]) + " |")
-    lines.append(_row("se, white noise [kg m^2]", rot["standard_error_white_kgm2"], "{:.2g}"))
-    for name, v in rot["per_movement_kgm2"].items():
-        lines.append(_row(f"fitted on {name} alone", v, "{:.4f}"))
-    lines += ["", f"{rot['samples']} samples; Newey-West window {rot['newey_west_window_samples']} samples (1 s): the "
-              "residuals are correlated in time, so the white-noise errors (shown for comparison) are far too small.", ""]
+    bp, cs, cv, fr, g = (report[k] for k in ("base_parameters", "consistent_set", "cross_validation", "friction",
+                                             "gains"))
+    lines = ["# The UR5's dynamic model, identified from the recorded arm", ""]
+    lines += [f"Data: {', '.join(report['movements'])}. Kinematics `ur5_cb3`; torques at the controller's targets "
+              "(q, qd, qdd) against `log_m_target`.", ""]
+    lines += ["## Base parameters (ordinary least squares)", "",
+              f"{bp['count']} identifiable combinations of the {bp['full_parameters']} standard parameters (QR with "
+              f"column pivoting on random states); {bp['rows']} rows; condition number of the base regressor on the data "
+              f"{bp['condition_number_scaled']:.3g} (unit-norm columns), {bp['condition_number_raw']:.4g} (SI units); "
+              f"residual {bp['residual_rms_nm']:.3g} N m RMS. 95 % intervals: Newey-West, window "
+              f"{bp['newey_west_window_samples']} samples (1 s).", "",
+              "| base parameter | value | 95 % interval | se (Newey-West) | se (white) |", "|---|---|---|---|---|"]
+    for e, v, (lo, hi), s1, s2 in zip(bp["expressions"], bp["values"], bp["ci95"], bp["standard_error_newey_west"],
+                                      bp["standard_error_white"], strict=True):
+        lines.append(f"| {e} | {v:.6g} | {lo:.6g} to {hi:.6g} | {s1:.2g} | {s2:.2g} |")
+    lines += ["", "Units: m [kg], m c [kg m], I and Ia [kg m^2] (joint frames, inertia about the frame's origin).", ""]
+    lines += ["## The physically consistent set `ur5_identified`", "",
+              f"{cs['method']}; settings {cs['settings']}; solver {', '.join(cs['solver_status'])}. RMS {cs['rms_nm']:.3g} "
+              f"N m (best consistent fit {cs['rms_best_nm']:.3g} N m); its base parameters are within the 95 % intervals "
+              f"of the least squares for {cs['base_parameters_within_ci95']} of {bp['count']}.", "",
+              "| link | m [kg] | c [m] (DH frame) | principal moments about c [kg m^2] | triangle margin [kg m^2] "
+              "| min eig of pseudo-inertia [kg] |", "|---|---|---|---|---|---|"]
+    for i, link in enumerate(cs["links"]):
+        lines.append(f"| {i + 1} | {link['mass_kg']:.5g} | {_fmt(link['com_m'], '{:.4g}')} | "
+                     f"{_fmt(link['principal_moments_kgm2'], '{:.3g}')} | {link['triangle_margin_kgm2']:.3g} | "
+                     f"{link['pseudo_inertia_min_eigenvalue_kg']:.3g} |")
+    mm = cs["mass_matrix"]
+    lines += ["", _JOINT_HEADER, _row("rotor inertia [kg m^2]", cs["armature_kgm2"], "{:.5g}"), "",
+              f"M(q) over {mm['configurations']} configurations uniform in [-pi, pi]^6 (seed {mm['seed']}): smallest "
+              f"eigenvalue {mm['min_eigenvalue_kgm2']:.4g} kg m^2; largest defect (|M - M^T|, |M qdd - (rnea - G)|) "
+              f"{mm['max_defect']:.2g}.", ""]
     lines += ["## Cross-validation (leave one movement out): RMS error of the held-out movement [N m]", ""]
     for f in cv:
-        lines += [f"Held out **{f['held_out']}**, fitted on {', '.join(f['trained_on'])} "
-                  f"(I = {_fmt(f['armature_kgm2'], '{:.4f}')} kg m^2):", "", _JOINT_HEADER]
-        lines.append(_row("no rotor inertia", f["rms_armature_0_nm"]))
-        lines.append(_row("0.1 kg m^2 (before)", f["rms_armature_0.1_nm"]))
-        lines.append(_row("fitted (after)", f["rms_after_nm"]))
-        lines.append("")
-    lines += ["## Every movement with the fitted set, `ur5_identified` (in sample) [N m]", ""]
+        lines += [f"Held out **{f['held_out']}**, fitted on {', '.join(f['trained_on'])}:", "", _JOINT_HEADER,
+                  _row("no rotor inertia (Model C)", f["rms_armature_0_nm"]),
+                  _row("0.1 kg m^2 (Model C)", f["rms_armature_0.1_nm"]),
+                  _row("rotor inertia fitted (Model C links)", f["rms_rotor_only_nm"]),
+                  _row("base parameters (least squares)", f["rms_base_parameters_nm"], "{:.2g}"),
+                  _row("**consistent set**", f["rms_consistent_nm"], "{:.2g}"),
+                  _row("consistent set, on its training movement", f["rms_consistent_train_nm"], "{:.2g}"), ""]
+    lines += ["## Every movement in sample [N m]", ""]
     for name, s in report["in_sample"].items():
         lines += [f"**{name}**: {s['samples']} samples over {s['duration_s']} s; |qdd| up to "
                   f"{max(s['qdd_target_max_rad_s2']):.3g} rad/s^2, |qd| up to {max(s['qd_target_max_rad_s']):.3g} rad/s.",
-                  "", _JOINT_HEADER]
-        lines.append(_row("RMS of m_target", s["rms_m_target_nm"]))
-        lines.append(_row("error, no rotor inertia", s["rms_error_armature_0_nm"]))
-        lines.append(_row("error, 0.1 kg m^2 (before)", s["rms_error_armature_0.1_nm"]))
-        lines.append(_row("error, ur5_identified (after)", s["rms_error_ur5_identified_nm"]))
-        lines.append("")
+                  "", _JOINT_HEADER, _row("RMS of m_target", s["rms_m_target_nm"])]
+        lines += [_row(f"error, {k}", v, "{:.2g}") for k, v in s["rms_error_nm"].items()]
+        lines += [_row("error, base parameters", s["rms_error_base_parameters_nm"], "{:.2g}"), ""]
     lines += ["## Friction and torque constants from the motor currents", "",
               "Per joint, on the samples where it moves (|qd_actual| > "
               f"{fr['criteria']['min_speed_rad_s']} rad/s): i = (tau + F_v v_dz + F_c sgn v) / k, tau the identified "
@@ -355,31 +455,14 @@ def report_markdown(report: dict[str, Any], figures: list[str]) -> str:
         if not j["identified"]:
             lines.append(f"- Joint {j['joint']} not identified (it keeps Kufieta's friction): " + "; ".join(j["reasons"]) + ".")
     lines += ["", "Friction of the set (joints 1 to 6): F_c = " + _fmt(fr["set"]["coulomb_nm"]) + " N m, F_v = "
-              + _fmt(fr["set"]["viscous_nms"]) + " N m s/rad. The recorded speeds reach about 1.06 rad/s; the viscous "
-              "part beyond that is an extrapolation.", ""]
-    mm, pr = cm["mass_matrix_mismatch_kgm2"], cm["bang_bang_probe"]
-    lines += ["## What the Model C links leave (diagnostic)", "",
-              f"`log_m_target` is itself a rigid-body model: all {cm['base_parameters']} base parameters of the chain "
-              f"(links and rotor inertias) fitted to both movements reproduce it to {cm['residual_rms_nm']:.2g} N m RMS "
-              f"(scaled condition number {cm['condition_number']:.3g}); fitted on one movement, the other's RMS error is "
-              + "; ".join(f"{k}: {_fmt(v, '{:.2g}')}" for k, v in cm["held_out_rms_nm"].items()) + " N m.", "",
-              f"Against that model, M(q) of `ur5_identified` over {mm['configurations']} recorded configurations "
-              "(M_controller - M_ur5_identified, kg m^2):", "", _JOINT_HEADER,
-              _row("diagonal, mean", mm["diagonal_mean"], "{:.4f}"), _row("diagonal, min", mm["diagonal_min"], "{:.4f}"),
-              _row("diagonal, max", mm["diagonal_max"], "{:.4f}"), "",
-              f"largest off-diagonal difference {mm['off_diagonal_max_abs']:.3g} kg m^2: a rotor inertia cannot remove "
-              "it, nor the configuration dependence of joint 1's diagonal (Model C's link inertias differ from the "
-              "controller's).", "",
-              f"Bang-bang probe: each joint in turn, {pr['accel_rad_s2']:g} rad/s^2 for {pr['duration_s']:g} s "
-              f"(peak {pr['accel_rad_s2'] * pr['duration_s'] / 2:.3g} rad/s) from {pr['rms_error_nm']['configurations']} "
-              f"recorded configurations (one every {pr['every_s']:g} s): RMS error against the controller's model [N m]:", "",
-              _JOINT_HEADER, _row("armature 0.1", pr["rms_error_nm"]["armature 0.1"]),
-              _row("ur5_identified", pr["rms_error_nm"]["ur5_identified"])]
-    lines += [_row(f"ur5_identified, joint {j + 1} moving", v)
-              for j, v in enumerate(pr["rms_error_nm"]["ur5_identified, per moving joint"])]
-    lines += ["", "Rows per moving joint: the RMS over that joint's moves alone (the off-diagonal entries are "
-              "the coupling M_ij of the other joints).", ""]
-    lines += ["## Inertia-dependent gains of the set (config/experiments/real_arm*.yaml)", "",
+              + _fmt(fr["set"]["viscous_nms"]) + " N m s/rad.", ""]
+    pr = report["bang_bang_probe"]
+    lines += ["## Fast motion: a bang-bang probe against the base-parameter model", "",
+              f"Each joint in turn, {pr['accel_rad_s2']:g} rad/s^2 for {pr['duration_s']:g} s (peak "
+              f"{pr['accel_rad_s2'] * pr['duration_s'] / 2:.3g} rad/s) from {pr['rms_error_nm']['configurations']} "
+              f"recorded configurations: RMS error against {pr['reference']} [N m]:", "", _JOINT_HEADER]
+    lines += [_row(name, pr["rms_error_nm"][name], "{:.2g}") for name in (MODEL_C_01, ROTOR_ONLY, IDENTIFIED)]
+    lines += ["", "## Inertia-dependent gains of the set (config/experiments/real_arm*.yaml)", "",
               "m_min: the smallest diagonal of M(q) of `ur5_identified` over 20000 uniform configurations in "
               "[-pi, pi]^6 (rotor inertia included), rounded down to 3 digits; theta0 = 0.5 m_min / 1 ms, "
               "psi0 = 1.15 F_c, SMC phi = psi0 / theta0, PD K_p = 50 theta0, bounds twice the initial values.", "",
@@ -388,30 +471,37 @@ def report_markdown(report: dict[str, Any], figures: list[str]) -> str:
               _row("SMC phi [rad/s]", g["smc_boundary_layer_rad_s"], "{:g}"), _row("PD K_p [N m/rad]", g["pd_kp_nm_rad"], "{:g}"),
               ""]
     sm = report["shipped_set_matches_fit"]
-    lines += [f"`core.robot`'s `ur5_identified` (the numbers typed in) against this fit: rotor inertia within "
-              f"{sm['armature_max_abs_difference_kgm2']:.2g} kg m^2, friction within {sm['friction_max_abs_difference_nm']:.2g} "
-              "N m (F_c) or N m s/rad (F_v).", ""]
+    lines += ["`core.robot`'s `ur5_identified` (the numbers typed in) against this fit: "
+              + ", ".join(f"{k} {v:.2g}" for k, v in sm.items()) + ".", ""]
     if figures:
         lines += ["## Figures", ""] + [f"![{Path(f).stem}]({f})" for f in figures] + [""]
     return "\n".join(lines)
 
 
 def write_figures(report: dict[str, Any], movements: list[RecordedMovement], out: Path, dz: float) -> list[str]:
-    """Torque and current figures per movement and the cross-validation bars; relative paths."""
+    """Torque, residual and current figures per movement and the cross-validation bars; relative paths."""
     fig_dir = out / "figures"
     paths = []
     priv = report["_"]
+    held = {f.held_out: Ur5Model(f.model.params) for f in priv["folds"]}
     for mv in movements:
+        t = mv.t_s - mv.t_s[0]
         models = {name: batch_inverse_dynamics(m, mv["q_target"], mv["qd_target"], mv["qdd_target"])
                   for name, m in priv["models"].items()}
-        paths.append(save_figure(torque_figure(f"{mv.name}: target torque, recorded and model", mv.t_s - mv.t_s[0],
-                                               mv["m_target"], models), fig_dir / f"torque_{mv.name}.png"))
+        paths.append(save_figure(torque_figure(f"{mv.name}: target torque, recorded and model", t, mv["m_target"], models),
+                                 fig_dir / f"torque_{mv.name}.png"))
+        residuals = {"ur5_identified (fitted on both)": models[IDENTIFIED] - mv["m_target"],
+                     "fitted on the other movement only": target_torque_error(held[mv.name], mv)}
+        paths.append(save_figure(residual_figure(f"{mv.name}: model torque - log_m_target", t, residuals),
+                                 fig_dir / f"residual_{mv.name}.png"))
         notes = ["friction kept" if d.identified else "friction not identified (pooled fit shown)" for d in priv["decisions"]]
-        paths.append(save_figure(current_figure(f"{mv.name}: motor current, recorded and model", mv.t_s - mv.t_s[0],
-                                                mv["i_actual"], _model_current(priv["fitted"], mv, priv["decisions"], dz),
-                                                notes), fig_dir / f"current_{mv.name}.png"))
-    folds = [{"held_out": f.held_out, "rms": {"no rotor inertia": f.rms_rigid_nm, "0.1 kg m^2 (before)": f.rms_before_nm,
-                                              "fitted on the others (after)": f.rms_after_nm}} for f in priv["folds"]]
+        paths.append(save_figure(current_figure(f"{mv.name}: motor current, recorded and model", t, mv["i_actual"],
+                                                _model_current(priv["fitted"], mv, priv["decisions"], dz), notes),
+                                 fig_dir / f"current_{mv.name}.png"))
+    folds = [{"held_out": f["held_out"], "rms": {"0.1 kg m^2 (Model C)": f["rms_armature_0.1_nm"],
+                                                 "rotor inertia fitted (Model C links)": f["rms_rotor_only_nm"],
+                                                 "consistent set (ur5_identified's method)": f["rms_consistent_nm"]}}
+             for f in report["cross_validation"]]
     paths.append(save_figure(cross_validation_figure(folds), fig_dir / "cross_validation.png"))
     return [str(p.relative_to(out)) for p in paths]
 
@@ -433,7 +523,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         movements = [load_movement(d) for d in dirs]
         criteria = FrictionCriteria()
-        report = identify(movements, criteria)
+        report = identify(movements, criteria, ConsistentFitSettings())
     except (RecordedDataError, IdentificationError) as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_DATA
@@ -445,15 +535,15 @@ def main(argv: list[str] | None = None) -> int:
     (out / "report.json").write_text(json.dumps(report, indent=2))
     (out / "ur5_identified.yaml").write_text(yaml.safe_dump(parameter_file(report), sort_keys=False, width=120))
     (out / "report.md").write_text(report_markdown(report, figures))
-    rot = report["rotor_inertia"]
-    print("rotor inertia [kg m^2]:", _fmt(rot["armature_kgm2"], "{:.4f}"))
-    print("  95 % intervals:", "; ".join(f"{a:.4f}-{b:.4f}" for a, b in rot["ci95_kgm2"]))
+    bp, cs = report["base_parameters"], report["consistent_set"]
+    print(f"base parameters: {bp['count']} of {bp['full_parameters']}, condition number {bp['condition_number_scaled']:.3g} "
+          f"(unit-norm columns), residual {bp['residual_rms_nm']:.3g} N m RMS")
+    print(f"consistent set: RMS {cs['rms_nm']:.3g} N m; masses [kg] {_fmt([k['mass_kg'] for k in cs['links']], '{:.4g}')}; "
+          f"rotor inertia [kg m^2] {_fmt(cs['armature_kgm2'], '{:.4g}')}; every link consistent: "
+          f"{all(k['consistent'] for k in cs['links'])}; min eig M(q) {cs['mass_matrix']['min_eigenvalue_kgm2']:.4g} kg m^2")
     for f in report["cross_validation"]:
         print(f"held out {f['held_out']} (fitted on {', '.join(f['trained_on'])}): RMS [N m]")
-        print("  0.1 kg m^2:", _fmt(f["rms_armature_0.1_nm"]), "  after:", _fmt(f["rms_after_nm"]))
-    for name, s in report["in_sample"].items():
-        print(f"{name}: RMS error [N m] armature 0: {_fmt(s['rms_error_armature_0_nm'])}; "
-              f"0.1: {_fmt(s['rms_error_armature_0.1_nm'])}; ur5_identified: {_fmt(s['rms_error_ur5_identified_nm'])}")
+        print("  consistent set:", _fmt(f["rms_consistent_nm"], "{:.2g}"), "  rotor only:", _fmt(f["rms_rotor_only_nm"]))
     for j in report["friction"]["joints"]:
         state = "identified" if j["identified"] else "not identified"
         print(f"joint {j['joint']} friction {state}: k {j['torque_constant_nm_a']:.3g} N m/A, "

@@ -14,7 +14,15 @@ import numpy as np
 import pytest
 import yaml
 
-from ur5_smfc.analysis.identification import minimum_diagonal_inertia, rms, target_torque_error
+from ur5_smfc.analysis.identification import (
+    cross_validate_consistent,
+    minimum_diagonal_inertia,
+    rms,
+    smallest_mass_matrix_eigenvalue,
+    standard_parameters,
+    target_torque_error,
+)
+from ur5_smfc.analysis.inertial_parameters import link_parameters, pseudo_inertia
 from ur5_smfc.analysis.ur5_logs import load_movement, movement_dirs
 from ur5_smfc.core.errors import ConfigurationError
 from ur5_smfc.core.experiment import build_experiment, experiment_from_dict, robot_from_config
@@ -26,6 +34,7 @@ from ur5_smfc.core.robot import (
     UR5_IDENTIFIED_ARMATURE_KGM2,
     UR5_IDENTIFIED_FRICTION,
     robot_parameters,
+    ur5_identified_links,
 )
 from ur5_smfc.core.simulation import simulate
 from ur5_smfc.experiment_file import load_experiment
@@ -44,16 +53,24 @@ def _run(*args: object, timeout: float = 300.0) -> subprocess.CompletedProcess[s
 # ------------------------------------------------------------------ the set
 
 
-def test_ur5_identified_is_ur5_cb3_with_model_c_and_its_own_rotor_inertia_and_friction() -> None:
+def test_ur5_identified_is_ur5_cb3_with_its_own_links_rotor_inertia_and_friction() -> None:
     assert "ur5_identified" in PARAMETER_SET_NAMES
     ident, cb3 = robot_parameters("ur5_identified"), robot_parameters("ur5_cb3")
     assert ident.name == "ur5_identified"
     for key in ("d_m", "a_m", "alpha_rad"):
         np.testing.assert_array_equal(getattr(ident.dh, key), getattr(cb3.dh, key))
-    for a, b in zip(ident.links, cb3.links, strict=True):
+    for a, b in zip(ident.links, ur5_identified_links(), strict=True):
         assert a.mass_kg == b.mass_kg
         np.testing.assert_array_equal(a.com_m, b.com_m)
         np.testing.assert_array_equal(a.inertia_kgm2, b.inertia_kgm2)
+    # Model C's cylinders are kept as geometry only (the URDF's visuals): the masses are the identified ones
+    for a, b in zip(ident.links, cb3.links, strict=True):
+        assert [(c.height_m, c.radius_m, tuple(c.offset_m), c.axis) for c in a.cylinders] == \
+            [(c.height_m, c.radius_m, tuple(c.offset_m), c.axis) for c in b.cylinders]
+    masses = [k.mass_kg for k in ident.links]
+    # what the data cannot see stays Model C's: link 1's mass (the base axis is vertical) and link 2's
+    np.testing.assert_allclose(masses[:2], [cb3.links[0].mass_kg, cb3.links[1].mass_kg], rtol=1e-6)
+    assert abs(masses[2] - cb3.links[2].mass_kg) > 0.1  # the forearm: 2.56 kg, Model C 2.275 (UR: 2.33)
     np.testing.assert_array_equal(ident.armature_kgm2, UR5_IDENTIFIED_ARMATURE_KGM2)
     assert ident.friction is UR5_IDENTIFIED_FRICTION and ident.friction.model == "kufieta"
     np.testing.assert_array_equal(cb3.armature_kgm2, np.full(6, DEFAULT_ARMATURE_KGM2))
@@ -61,6 +78,33 @@ def test_ur5_identified_is_ur5_cb3_with_model_c_and_its_own_rotor_inertia_and_fr
     np.testing.assert_array_equal(ident.friction.coulomb_nm[4:], cb3.friction.coulomb_nm[4:])
     np.testing.assert_array_equal(ident.friction.viscous_nms[4:], cb3.friction.viscous_nms[4:])
     np.testing.assert_array_equal(robot_parameters("ur5_identified", armature_kgm2=0.0).armature_kgm2, np.zeros(6))
+
+
+def test_the_set_is_physically_consistent() -> None:
+    params = robot_parameters("ur5_identified")
+    pi = standard_parameters(params)
+    for i, link in enumerate(params.links):
+        assert link.mass_kg > 0
+        eig = np.linalg.eigvalsh(link.inertia_kgm2)
+        assert eig[0] > 0, (i, eig)
+        # triangle inequalities of the principal moments about the centre of mass, strictly
+        assert eig[0] + eig[1] - eig[2] > 1e-6, (i, eig)
+        # the pseudo-inertia (joint frame) is positive definite (Wensing et al. 2017)
+        j = pseudo_inertia(pi[10 * i: 10 * i + 10])
+        assert np.linalg.eigvalsh(j)[0] > 0, (i, np.linalg.eigvalsh(j))
+        # and the same pseudo-inertia from the DH-frame data: J' = T J T^T for the frame change T
+        fixed = params.dh.fixed_transform(i)
+        j_dh = pseudo_inertia(link_parameters(link.mass_kg, link.com_m, link.inertia_kgm2))
+        np.testing.assert_allclose(fixed @ j_dh @ fixed.T, j, atol=1e-12)
+    assert np.all(params.armature_kgm2 > 0)
+
+
+def test_mass_matrix_is_symmetric_positive_definite_on_10000_configurations() -> None:
+    low, defect = smallest_mass_matrix_eigenvalue(robot_parameters("ur5_identified"), n_samples=10000, seed=0)
+    # bounded below by the smallest rotor inertia (M = M_links + diag(I_a), M_links >= 0)
+    assert low >= min(UR5_IDENTIFIED_ARMATURE_KGM2) * (1 - 1e-9) and defect < 1e-9, (low, defect)
+    rigid = smallest_mass_matrix_eigenvalue(robot_parameters("ur5_identified", armature_kgm2=0.0), n_samples=2000)
+    assert rigid[0] > 0  # the links alone: positive definite too (every link consistent, with mass)
 
 
 def test_inverse_dynamics_of_the_set_includes_its_rotor_inertia(rng: np.random.Generator) -> None:
@@ -182,27 +226,40 @@ def identified_report(tmp_path_factory: pytest.TempPathFactory, recorded_data_di
 @pytest.mark.stack
 def test_script_reproduces_the_shipped_set(identified_report: tuple[Path, dict]) -> None:
     out, report = identified_report
-    assert report["shipped_set_matches_fit"]["armature_max_abs_difference_kgm2"] < 1e-3
-    assert report["shipped_set_matches_fit"]["friction_max_abs_difference_nm"] < 1e-2
+    match = report["shipped_set_matches_fit"]
+    assert match["mass_kg_max_abs_difference"] < 1e-6 and match["first_moment_kgm_max_abs_difference"] < 1e-6
+    assert match["inertia_kgm2_max_abs_difference"] < 1e-6 and match["armature_max_abs_difference_kgm2"] < 1e-6
+    assert match["torque_max_abs_difference_nm"] < 1e-5
+    assert match["friction_max_abs_difference_nm"] < 1e-2
     params = yaml.safe_load((out / "ur5_identified.yaml").read_text())
-    np.testing.assert_allclose(params["armature_kgm2"], UR5_IDENTIFIED_ARMATURE_KGM2, atol=1e-3)
-    for (lo, hi), value in zip(params["armature_ci95_kgm2"], UR5_IDENTIFIED_ARMATURE_KGM2, strict=True):
-        assert lo <= value <= hi
+    np.testing.assert_allclose(params["armature_kgm2"], UR5_IDENTIFIED_ARMATURE_KGM2, atol=1e-6)
+    shipped = robot_parameters("ur5_identified")
+    for link, ref in zip(params["links"], shipped.links, strict=True):
+        assert link["mass_kg"] == pytest.approx(ref.mass_kg, abs=1e-6)
+        np.testing.assert_allclose(link["com_m"], ref.com_m, atol=1e-6)
+        i = ref.inertia_kgm2
+        np.testing.assert_allclose(link["inertia_kgm2"], [i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]], atol=1e-7)
     np.testing.assert_allclose(params["friction"]["coulomb_nm"], UR5_IDENTIFIED_FRICTION.coulomb_nm, atol=1e-2)
     np.testing.assert_allclose(params["friction"]["viscous_nms"], UR5_IDENTIFIED_FRICTION.viscous_nms, atol=1e-2)
     kept = params["friction"]["identified_joints"]
     assert set(kept) | set(params["friction"]["not_identified"]) == set(range(1, 7))
     for joint, reason in params["friction"]["not_identified"].items():
         assert "k =" in reason and "Kufieta" in reason, (joint, reason)
+    assert params["base_parameters"]["count"] == len(params["base_parameters"]["values"]) == 40
 
 
 @pytest.mark.stack
-def test_script_cross_validation_improves_every_joint(identified_report: tuple[Path, dict]) -> None:
+def test_script_cross_validation_and_consistency(identified_report: tuple[Path, dict]) -> None:
     _, report = identified_report
     folds = report["cross_validation"]
     assert len(folds) == 2 and {f["held_out"] for f in folds} == set(report["movements"])
     for f in folds:
-        assert np.all(np.array(f["rms_after_nm"]) < 0.5 * np.array(f["rms_armature_0.1_nm"]))
+        assert np.all(np.array(f["rms_consistent_nm"]) <= 0.01), f
+        assert np.all(np.array(f["rms_consistent_nm"]) < 0.2 * np.array(f["rms_rotor_only_nm"]) + 1e-3)
+    cs = report["consistent_set"]
+    assert all(link["consistent"] and link["mass_kg"] > 0 and link["triangle_margin_kgm2"] > 0 for link in cs["links"])
+    assert cs["mass_matrix"]["configurations"] == 10000 and cs["mass_matrix"]["min_eigenvalue_kgm2"] > 0
+    assert report["base_parameters"]["condition_number_scaled"] < 100
     for joint in report["friction"]["joints"]:
         lo, hi = joint["ci95"]["torque_constant_nm_a"]
         assert lo < joint["torque_constant_nm_a"] < hi
@@ -212,12 +269,13 @@ def test_script_cross_validation_improves_every_joint(identified_report: tuple[P
 def test_script_writes_report_and_figures(identified_report: tuple[Path, dict]) -> None:
     out, report = identified_report
     md = (out / "report.md").read_text()
-    for text in ("## Cross-validation", "95 % interval", "## Friction", "held-out RMS", "## What the Model C links leave",
-                 "## Inertia-dependent gains"):
+    for text in ("## Base parameters", "95 % interval", "## The physically consistent set", "## Cross-validation",
+                 "## Friction", "held-out RMS", "## Fast motion", "## Inertia-dependent gains"):
         assert text in md
     names = {Path(f).name for f in report["figures"]}
     for mv in report["movements"]:
-        assert f"torque_{mv}.png" in names and f"current_{mv}.png" in names
+        for kind in ("torque", "residual", "current"):
+            assert f"{kind}_{mv}.png" in names
     assert "cross_validation.png" in names
     for f in report["figures"]:
         assert (out / f).read_bytes()[:8] == PNG
@@ -225,7 +283,8 @@ def test_script_writes_report_and_figures(identified_report: tuple[Path, dict]) 
 
 def test_the_public_check_on_the_recorded_movements(recorded_data_dir: Path) -> None:
     # The acceptance check's form: Ur5Model(robot_parameters("ur5_identified")).inverse_dynamics
-    # at (q, qd, qdd)_target against log_m_target (here on the movements it was fitted on).
+    # at (q, qd, qdd)_target against log_m_target (here on the movements it was fitted on: the
+    # rotor-only fit on Model C links left 0.03 to 0.1 N m on joints 1 to 3).
     model = Ur5Model(robot_parameters("ur5_identified"))
     for directory in movement_dirs(recorded_data_dir):
         mv = load_movement(directory)
@@ -233,7 +292,19 @@ def test_the_public_check_on_the_recorded_movements(recorded_data_dir: Path) -> 
                         for q, qd, qdd in zip(mv["q_target"], mv["qd_target"], mv["qdd_target"], strict=True)])
         err = rms(tau - mv["m_target"])
         np.testing.assert_allclose(err, rms(target_torque_error(model, mv)), rtol=1e-12)
-        assert np.all(err[:3] <= 0.5) and np.all(err[3:] <= 0.15), (directory.name, err)
+        assert np.all(err <= 1e-3), (directory.name, err)
+
+
+def test_cross_validation_between_the_recorded_movements(recorded_data_dir: Path) -> None:
+    # Identified on one shared movement, the consistent set predicts the other's target
+    # torque within 0.01 N m RMS on every joint, both ways (the issue's bar; here below 1e-3).
+    movements = [load_movement(d) for d in movement_dirs(recorded_data_dir)]
+    kin = robot_parameters("ur5_cb3")
+    folds = cross_validate_consistent(movements, kin, kin)
+    assert len(folds) == 2
+    for f in folds:
+        assert np.all(f.rms_held_out_nm <= 0.01), (f.held_out, f.rms_held_out_nm)
+        assert np.all(f.rms_held_out_nm <= 2e-3), (f.held_out, f.rms_held_out_nm)
 
 
 # ------------------------------------------------------------------ the hardware node

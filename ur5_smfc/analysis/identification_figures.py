@@ -3,6 +3,8 @@
 - :func:`torque_figure`: the real arm's target torque against the model torque over time,
   one panel a joint, for the models compared (``scripts/identify_dynamics.py``);
 - :func:`current_figure`: the measured motor current against the fitted current model;
+- :func:`residual_figure`: the model torque minus the recorded one over time, per joint (the
+  residuals of the identified set, in sample or held out);
 - :func:`cross_validation_figure`: held-out RMS per joint, before and after, per fold.
 """
 
@@ -16,7 +18,7 @@ from matplotlib.figure import Figure
 from ur5_smfc.analysis.bag_figures import new_figure
 from ur5_smfc.core.robot import JOINT_NAMES, N_JOINTS
 
-__all__ = ["torque_figure", "current_figure", "cross_validation_figure"]
+__all__ = ["torque_figure", "current_figure", "residual_figure", "cross_validation_figure"]
 
 _MEASURED = {"color": "black", "linewidth": 1.0, "zorder": 3}
 _MODEL_COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:purple")
@@ -74,6 +76,37 @@ def current_figure(
     ``notes``: a remark a joint in its panel title (e.g. whether its friction was kept).
     """
     return _joint_panels(title, t_s, measured_a, "log_i_actual (recorded)", {"(tau + friction) / k": model_a}, "A", notes)
+
+
+def residual_figure(title: str, t_s: np.ndarray, residuals_nm: Mapping[str, np.ndarray]) -> Figure:
+    """Model torque minus ``log_m_target`` over time [N m], one panel a joint, one line a model.
+
+    Args:
+        title: the figure's title.
+        t_s: sample times (N,) [s].
+        residuals_nm: label -> (N, 6) residuals (e.g. "fitted on both", "fitted on the other").
+
+    Raises:
+        ValueError: no residuals, or arrays of other shapes.
+    """
+    if not residuals_nm:
+        raise ValueError("residual_figure needs at least one series")
+    _check_series(t_s, np.zeros((len(np.asarray(t_s)), N_JOINTS)), residuals_nm)
+    fig = new_figure(11.0, 13.0)
+    axes = fig.subplots(N_JOINTS, 1, sharex=True)
+    for j, ax in enumerate(axes):
+        for i, (name, r) in enumerate(residuals_nm.items()):
+            r = np.asarray(r, dtype=float)
+            err = float(np.sqrt(np.mean(r[:, j] ** 2)))
+            ax.plot(t_s, 1e3 * r[:, j], color=_MODEL_COLOURS[i % len(_MODEL_COLOURS)], linewidth=0.7,
+                    label=f"{name} (RMS {1e3 * err:.3g} mN m)", zorder=3 + i)
+        ax.axhline(0.0, color="black", linewidth=0.5)
+        ax.set_ylabel(f"{j + 1}: {JOINT_NAMES[j].replace('_joint', '')}\n[mN m]")
+        ax.legend(fontsize=7, loc="upper right")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(title)
+    return fig
 
 
 def cross_validation_figure(folds: Sequence[Mapping[str, object]]) -> Figure:
