@@ -468,7 +468,7 @@ def test_complete_mcap_without_metadata_recovers_everything(reference: dict[str,
         assert [(m.topic, m.log_time_ns, m.data) for m in reader.raw_messages()] == reference["written"]
 
 
-def test_corrupt_chunk_is_detected_and_skipped_with_everything_after(
+def test_corrupt_chunk_is_detected_and_left_out_alone(
     reference: dict[str, Any], tmp_path: Path
 ) -> None:
     src = reference["path"] / "ref.mcap"
@@ -487,12 +487,16 @@ def test_corrupt_chunk_is_detected_and_skipped_with_everything_after(
             list(reader.raw_messages())
     assert err.value.path == bag / "ref.mcap"
     before = sum(_messages_in_chunk(i) for i in summary.chunk_indexes[:5])
-    with pytest.warns(BagRecoveryWarning, match="CRC mismatch"):
+    damaged = _messages_in_chunk(index)
+    # the chunk's framing is intact, so the chunks after it are recovered; it is left out,
+    # with the count its message indexes give
+    with pytest.warns(BagRecoveryWarning, match=rf"CRC mismatch\): {damaged} messages left out"):
         reader = BagReader(bag, recover=True)
         reader.open()
     with reader:
         raw = [(m.topic, m.log_time_ns, m.data) for m in reader.raw_messages()]
-    assert raw == reference["written"][:before]
+        assert reader.recovery is not None and reader.recovery.messages_left_out == damaged
+    assert raw == reference["written"][:before] + reference["written"][before + damaged :]
 
 
 def test_reader_must_be_open(reference: dict[str, Any]) -> None:

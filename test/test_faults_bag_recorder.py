@@ -10,8 +10,10 @@ signal mid-stream, goes on publishing for a short while, then checks the bag:
   at least every message published before the signal;
 - SIGKILL: the strict reader refuses the bag (no metadata.yaml); the documented recovery
   step (``recover_bag``, or ``BagReader(path, recover=True)``) gives a complete bag that
-  holds a gapless prefix of every topic reaching every message published more than the
-  flush period (0.5 s), plus a margin, before the kill.
+  holds a gapless prefix of every topic, and exactly the messages of the complete chunks
+  on disk, counted per topic by an independent reader of the file
+  (``test_bag_recovery.complete_chunks``), the recorder's own /robot_description and
+  /diagnostics included.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from test_bag_recovery import complete_chunks
 
 from ur5_smfc.bag.errors import BagReadError, BagRecoveryWarning
 from ur5_smfc.bag.reader import BagReader, recover_bag
@@ -126,8 +129,12 @@ def test_sigkill_mid_stream_leaves_a_bag_recoverable_up_to_its_last_chunk(lease:
     assert not (bag / "metadata.yaml").exists()
     with pytest.raises(BagReadError, match="metadata.yaml is missing"):
         BagReader(bag).open()
+    # what the file holds in complete chunks, by a reader of its records independent of recovery
+    on_disk = [m for c in complete_chunks(next(bag.glob("*.mcap")).read_bytes()) for m in c.messages]
+    per_topic = {t: sum(1 for m in on_disk if m[0] == t) for t in {m[0] for m in on_disk}}
     # the documented recovery step: a new, complete bag from the intact chunks
     report = recover_bag(bag, tmp_path / "recovered")
+    assert {t: n for t, n in report.counts.items() if n} == per_topic, report.describe()
     assert not report.complete and report.chunks >= 1
     with BagReader(tmp_path / "recovered") as reader:  # strict open succeeds
         numbers = _numbers(reader)
@@ -144,4 +151,5 @@ def test_sigkill_mid_stream_leaves_a_bag_recoverable_up_to_its_last_chunk(lease:
             assert _numbers(reader) == numbers
     lost = run["before_signal"] - len(numbers["/joint_states"])
     print(f"\nSIGKILL: {run['before_signal']} messages a topic before the kill, {len(numbers['/joint_states'])} "
-          f"recovered ({lost} lost, {lost * 1e-3:.2f} s of stream at 1 kHz); {report.describe()}")
+          f"recovered ({lost} lost, {lost * 1e-3:.2f} s of stream at 1 kHz); in complete chunks on disk, by the "
+          f"independent reader: {len(on_disk)} messages {dict(sorted(per_topic.items()))}; {report.describe()}")

@@ -6,9 +6,10 @@ decoded messages, and arrays of joint states, poses (PoseStamped or nav_msgs/Pat
 trajectory points and diagnostics. A missing, truncated or corrupt bag raises
 :class:`BagReadError` naming the file and the damage; nothing is silently skipped.
 Recovery: :func:`recover_bag` scans a killed recording's ``.mcap`` record by record
-(:class:`~ur5_smfc.bag.scan.McapScan`, framing and chunk CRCs checked); every message before
-the first truncated or damaged record is intact and goes into a new, complete bag (viewer
-topics derived, the source never modified). ``BagReader(path, recover=True)`` does so into
+(:class:`~ur5_smfc.bag.scan.McapScan`, framing and chunk CRCs checked); every message of a
+complete chunk goes into a new, complete bag (viewer topics derived, the source never
+modified), and the report names what was left out (the chunk cut short, a chunk whose CRC
+fails), with its message count and why. ``BagReader(path, recover=True)`` does so into
 a temporary copy when the bag is damaged, with a :class:`BagRecoveryWarning`.
 
 See ``docs/bags.md`` (what a recovery keeps and loses, why the explicit checks).
@@ -41,7 +42,7 @@ from rosbags.typesys import TypesysError
 from rosbags.typesys.store import Typestore
 
 from ur5_smfc.bag.errors import BagReadError, BagRecoveryWarning, BagWriteError
-from ur5_smfc.bag.scan import MCAP_MAGIC, McapScan, schema_typestore
+from ur5_smfc.bag.scan import MCAP_MAGIC, LeftOutChunk, McapScan, schema_typestore
 from ur5_smfc.bag.visualization import ROBOT_DESCRIPTION_TOPIC, add_visualization
 from ur5_smfc.bag.writer import BagWriter, jazzy_typestore
 
@@ -52,6 +53,7 @@ __all__ = [
     "DiagnosticStatusSeries",
     "JointStateSeries",
     "JointTrajectorySeries",
+    "LeftOutChunk",
     "PoseSeries",
     "RawBagMessage",
     "RecoveryReport",
@@ -271,6 +273,10 @@ class RecoveryReport:
         derived: messages per topic derived for viewers after the recovered ones
             (:func:`~ur5_smfc.bag.visualization.add_visualization`: ``/tf``, ``/tf_static``,
             markers, which a killed recorder had not written yet).
+        left_out: what the file held but could not be recovered, in file order: the chunk
+            cut short by the kill, chunks whose CRC or sizes fail (the scan goes on after
+            them while their length leads to a well-formed record), each with its message
+            count where the file still tells it and why it was left out.
     """
 
     source: Path
@@ -282,20 +288,32 @@ class RecoveryReport:
     counts: dict[str, int] = field(default_factory=dict)
     complete: bool = False
     derived: dict[str, int] = field(default_factory=dict)
+    left_out: tuple[LeftOutChunk, ...] = ()
 
     @property
     def messages(self) -> int:
-        """Messages recovered in total."""
+        """Messages recovered in total (every topic, the recorder's own included)."""
         return sum(self.counts.values())
 
+    @property
+    def messages_left_out(self) -> int | None:
+        """Messages known to be left out (None when a left-out chunk's count is unknown)."""
+        counts = [item.count for item in self.left_out]
+        return None if None in counts else sum(c for c in counts if c is not None)
+
     def describe(self) -> str:
-        """One line for logs and warnings."""
+        """One line for logs and warnings: what was wrong, what was recovered per topic, and
+        what was left out, with its count and why."""
         lost = self.file_bytes - self.intact_bytes
-        return (
-            f"{self.source}: {self.reason}; recovered {self.messages} messages in {self.chunks} "
+        listing = ", ".join(f"{t} {n}" for t, n in sorted(self.counts.items()))
+        text = (
+            f"{self.source}: {self.reason}; recovered {self.messages} messages ({listing}) in {self.chunks} "
             f"complete chunks from the first {self.intact_bytes} of {self.file_bytes} bytes "
             f"({lost} bytes after the damage discarded)"
         )
+        if self.left_out:
+            text += "; left out: " + "; ".join(item.describe() for item in self.left_out)
+        return text
 
 
 def _stamp_ns(header: Any) -> int:
@@ -879,6 +897,7 @@ def recover_bag(source: str | Path, output: str | Path, *, visualization: bool =
         counts=counts,
         complete=scan.complete,
         derived=derived,
+        left_out=tuple(scan.left_out),
     )
 
 

@@ -1,9 +1,12 @@
 """A record-by-record scan of an MCAP file's intact prefix (no index, no footer needed).
 
 The scan reads from the start: every record's framing is checked against the file size,
-each chunk's CRC and decompressed size are verified, and the scan stops at the first record
-that is truncated or damaged (a DataEnd record or the footer ends the scan of a complete
-file). It serves the recovery of killed recordings (:func:`ur5_smfc.bag.reader.recover_bag`)
+each chunk's CRC and decompressed size are verified. A chunk that fails them but whose
+length leads to a well-formed record (or to the end of the file) is left out and the scan
+goes on after it; its message count comes from the message indexes that follow it. The scan
+stops at the first record that is truncated or whose framing is damaged (a DataEnd record
+or the footer ends the scan of a complete file). Everything left out is listed
+(:class:`LeftOutChunk`) with its message count where the file still tells it, and why. It serves the recovery of killed recordings (:func:`ur5_smfc.bag.reader.recover_bag`)
 and the recorder's own read-back of what it wrote (:mod:`ur5_smfc.bag.visualization`):
 ``mcap``'s stream reader reads short records without complaint, hence the explicit checks.
 """
@@ -13,6 +16,7 @@ from __future__ import annotations
 import struct
 import zlib
 from collections.abc import Iterator
+from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
 from typing import BinaryIO
@@ -27,7 +31,7 @@ from rosbags.typesys.store import Typestore
 from ur5_smfc.bag.errors import BagReadError
 from ur5_smfc.bag.writer import jazzy_typestore
 
-__all__ = ["MCAP_MAGIC", "McapScan", "schema_typestore"]
+__all__ = ["MCAP_MAGIC", "LeftOutChunk", "McapScan", "schema_typestore"]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 """The 8 bytes that open (and close) every MCAP file."""
@@ -36,8 +40,46 @@ _RECORD_HEADER = struct.Struct("<BQ")
 _MESSAGE_HEADER = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time (then the data)
 
 
+# Opcodes of the MCAP specification; 0x00 is reserved (and is what a file holds where space
+# was allocated but never written), 0x80 and above are private records, skipped.
+_KNOWN_OPCODES = frozenset(int(op) for op in Opcode)
+_MAX_RECORD_BYTES = 1 << 40  # a sanity bound on a record length read from a damaged file
+_ORPHANS = "messages on channels declared only in a chunk left out before (topic and type unknown)"
+
+
 class _Damage(Exception):
     """Internal: the scan met a truncated or damaged record."""
+
+
+@dataclass
+class LeftOutChunk:
+    """A chunk of the file (or a run of messages) that a recovery could not take.
+
+    Attributes:
+        offset: byte offset of its record in the file.
+        why: why its content cannot be trusted (a CRC mismatch, cut short, ...).
+        messages: messages it held per channel topic, as the file's own message indexes
+            (or, for a chunk cut short, its complete message records) tell; None where the
+            file no longer says.
+    """
+
+    offset: int
+    why: str
+    messages: dict[str, int] | None = None
+
+    @property
+    def count(self) -> int | None:
+        """Messages left out (None when unknown)."""
+        return None if self.messages is None else sum(self.messages.values())
+
+    def describe(self) -> str:
+        """``chunk at byte N: <why>: M messages left out (/topic k, ...)``."""
+        if self.messages is None:
+            what = "its message count is unknown"
+        else:
+            listing = ", ".join(f"{t} {n}" for t, n in sorted(self.messages.items()))
+            what = f"{self.count} messages left out" + (f" ({listing})" if listing else "")
+        return f"chunk at byte {self.offset}: {self.why}: {what}"
 
 
 def _iter_framed(data: bytes, what: str) -> Iterator[tuple[int, int, bytes]]:
@@ -55,6 +97,50 @@ def _iter_framed(data: bytes, what: str) -> Iterator[tuple[int, int, bytes]]:
         offset = end
 
 
+def _plausible_record(header: bytes) -> bool:
+    """Whether the 9 bytes ``header`` read as the framing of an MCAP record."""
+    if len(header) < _RECORD_HEADER.size:
+        return False
+    opcode, length = _RECORD_HEADER.unpack(header)
+    return (opcode in _KNOWN_OPCODES or opcode >= 0x80) and length <= _MAX_RECORD_BYTES
+
+
+def _partial_chunk_messages(body: bytes) -> dict[int, int] | None:
+    """Channel id -> complete message records in the present part of a chunk cut short (None
+    when its records are compressed, or its header is cut too)."""
+    try:
+        stream = ReadDataStream(BytesIO(body))
+        stream.read8()
+        stream.read8()
+        stream.read8()
+        stream.read4()
+        compression = stream.read_prefixed_string()
+        stream.read8()
+    except (McapError, struct.error, UnicodeDecodeError, EOFError, ValueError):
+        return None
+    if compression != "":
+        return None
+    data, offset, counts = body[stream.count :], 0, {}
+    while len(data) - offset >= _RECORD_HEADER.size + 2:
+        opcode, length = _RECORD_HEADER.unpack_from(data, offset)
+        start = offset + _RECORD_HEADER.size
+        offset = start + length
+        if offset > len(data):
+            break
+        if opcode == Opcode.MESSAGE and length >= 2:
+            (channel_id,) = struct.unpack_from("<H", data, start)
+            counts[channel_id] = counts.get(channel_id, 0) + 1
+    return counts
+
+
+def _message_index_count(body: bytes) -> tuple[int, int]:
+    """(channel id, number of entries) of a MessageIndex record body."""
+    channel_id, size = struct.unpack_from("<HI", body)
+    if size % 16 or 6 + size != len(body):
+        raise _Damage(f"message index of {len(body)} bytes declares {size} bytes of entries")
+    return channel_id, size // 16
+
+
 def _decode_chunk(body: bytes, offset: int) -> bytes:
     """The uncompressed records of a chunk record body, size and CRC checked."""
     stream = ReadDataStream(BytesIO(body))
@@ -66,11 +152,17 @@ def _decode_chunk(body: bytes, offset: int) -> bytes:
     elif chunk.compression == "lz4":
         import lz4.frame
 
-        raw = lz4.frame.decompress(chunk.data)
+        try:
+            raw = lz4.frame.decompress(chunk.data)
+        except RuntimeError as err:
+            raise _Damage(f"chunk at byte {offset}: lz4 data does not decompress ({err})") from err
     elif chunk.compression == "zstd":
         import zstandard
 
-        raw = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+        try:
+            raw = zstandard.ZstdDecompressor().decompress(chunk.data, max_output_size=chunk.uncompressed_size)
+        except zstandard.ZstdError as err:
+            raise _Damage(f"chunk at byte {offset}: zstd data does not decompress ({err})") from err
     else:
         raise _Damage(f"chunk at byte {offset}: unknown compression {chunk.compression!r}")
     if len(raw) != chunk.uncompressed_size:
@@ -96,6 +188,13 @@ class McapScan:
         self.file_bytes = 0
         self.complete = False
         self.reason = ""
+        self.left_out: list[LeftOutChunk] = []
+        """Chunks (and messages) the scan could not take, in file order."""
+        self._offset = 0  # offset of the record being parsed
+
+    def _topic(self, channel_id: int) -> str:
+        channel = self.channels.get(channel_id)
+        return channel.topic if channel is not None else f"channel {channel_id}"
 
     def _records(self, opcode: int, body: bytes, where: str) -> list[Channel | Message]:
         """Parse one schema, channel or message record; channels and messages are returned."""
@@ -114,9 +213,22 @@ class McapScan:
             channel_id, sequence, log_time, publish_time = _MESSAGE_HEADER.unpack_from(body)
             message = Message(channel_id, log_time, body[_MESSAGE_HEADER.size :], publish_time, sequence)
             if message.channel_id not in self.channels:
+                if self.left_out:  # declared, most likely, in a chunk left out before
+                    self._orphan(message.channel_id)
+                    return []
                 raise _Damage(f"{where}: message on undeclared channel {message.channel_id}")
             return [message]
         return []
+
+    def _orphan(self, channel_id: int) -> None:
+        """Count a message whose channel was declared only in a chunk left out before."""
+        key = f"channel {channel_id}"
+        last = self.left_out[-1]
+        if last.offset != self._offset or last.messages is None or not last.why.startswith(_ORPHANS):
+            last = LeftOutChunk(self._offset, _ORPHANS, {})
+            self.left_out.append(last)
+        assert last.messages is not None
+        last.messages[key] = last.messages.get(key, 0) + 1
 
     def records(self, f: BinaryIO) -> Iterator[Channel | Message]:
         """Yield the channels and messages of every intact record, in file order.
@@ -132,6 +244,7 @@ class McapScan:
             raise BagReadError(self.path, "not an MCAP file (bad magic at byte 0): nothing to recover")
         offset = len(MCAP_MAGIC)
         self.intact_bytes = offset
+        skipped: LeftOutChunk | None = None  # the chunk just left out: the message indexes after it are its
         while True:
             if offset == self.file_bytes:
                 self.reason = "the file ends without MCAP footer"
@@ -141,14 +254,25 @@ class McapScan:
                 self.reason = f"truncated record header at byte {offset}"
                 return
             opcode, length = _RECORD_HEADER.unpack(header)
-            end = offset + _RECORD_HEADER.size + length
-            if end > self.file_bytes:
+            if opcode == 0:
                 self.reason = (
-                    f"record 0x{opcode:02x} at byte {offset} is truncated "
-                    f"({self.file_bytes - offset - _RECORD_HEADER.size} of {length} bytes present)"
+                    f"zero bytes at byte {offset} (opcode 0x00 is reserved: space allocated but never written, "
+                    "as a power loss leaves it)"
                 )
                 return
+            end = offset + _RECORD_HEADER.size + length
+            if end > self.file_bytes:
+                present = self.file_bytes - offset - _RECORD_HEADER.size
+                self.reason = f"record 0x{opcode:02x} at byte {offset} is truncated ({present} of {length} bytes present)"
+                if opcode == Opcode.CHUNK:
+                    counts = _partial_chunk_messages(f.read(present))
+                    self.left_out.append(LeftOutChunk(
+                        offset, f"cut short ({present} of {length} bytes present): no CRC covers the message "
+                        "records that are there", None if counts is None else {self._topic(c): n for c, n in counts.items()},
+                    ))
+                return
             body = f.read(length)
+            self._offset = offset
             try:
                 if opcode == Opcode.HEADER:
                     profile = Header.read(ReadDataStream(BytesIO(body))).profile
@@ -157,15 +281,39 @@ class McapScan:
                     batch: list[Channel | Message] = []
                 elif opcode == Opcode.CHUNK:
                     batch = []
-                    raw = _decode_chunk(body, offset)
+                    try:
+                        raw = _decode_chunk(body, offset)
+                    except (_Damage, McapError, struct.error, UnicodeDecodeError, ValueError, zlib.error) as err:
+                        following = f.read(_RECORD_HEADER.size)
+                        f.seek(end)
+                        if end < self.file_bytes and not _plausible_record(following):
+                            raise _Damage(f"{err}; no record follows it, so its length cannot be trusted either")
+                        skipped = LeftOutChunk(offset, f"integrity not established ({str(err).split(': ', 1)[-1]})")
+                        self.left_out.append(skipped)
+                        offset = end
+                        self.intact_bytes = offset
+                        continue
                     for inner_op, inner_off, inner in _iter_framed(raw, f"chunk at byte {offset}"):
                         batch += self._records(inner_op, inner, f"chunk at byte {offset}+{inner_off}")
                     self.chunks += 1
+                    skipped = None
                 elif opcode in (Opcode.DATA_END, Opcode.FOOTER):
-                    self.complete = True
+                    self.complete = not self.left_out
                     self.intact_bytes = self.file_bytes
-                    self.reason = "the MCAP data section is complete"
+                    self.reason = "the MCAP data section is complete" + (
+                        "" if self.complete else f", but {len(self.left_out)} of its chunks are damaged"
+                    )
                     return
+                elif opcode == Opcode.MESSAGE_INDEX:
+                    channel_id, count = _message_index_count(body)  # its framing checked too
+                    batch = []
+                    if skipped is None:
+                        pass
+                    elif skipped.messages is None:
+                        skipped.messages = {self._topic(channel_id): count}
+                    else:
+                        topic = self._topic(channel_id)
+                        skipped.messages[topic] = skipped.messages.get(topic, 0) + count
                 else:
                     batch = self._records(opcode, body, f"record at byte {offset}")
             except (_Damage, McapError, struct.error, UnicodeDecodeError, ValueError, zlib.error) as err:
