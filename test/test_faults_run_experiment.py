@@ -292,3 +292,133 @@ def test_bad_scheduling_options_are_refused_naming_the_option() -> None:
         with pytest.raises(ConfigurationError, match=f"{name}=.* is invalid: expected None or an integer in"):
             RunOptions(**{name: value})
     assert RunOptions(realtime_priority=None, cpu_latency_us=None).realtime_priority is None
+
+
+# ------------------------------------------------------------ the stop after a failure, in virtual time
+class _FakeClock:
+    """Virtual monotonic time [s]: ``sleep`` advances it."""
+
+    def __init__(self) -> None:
+        self.now_s = 100.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+    def sleep(self, seconds: float) -> None:
+        assert seconds >= 0.0
+        self.now_s += max(seconds, 1e-6)
+
+
+class _FakeNode:
+    """A process that ends ``shutdown_s`` [s] of virtual time after the first signal its
+    shutdown honours (``honours``), with that signal's exit status."""
+
+    def __init__(self, clock: _FakeClock, label: str, shutdown_s: float,
+                 honours: tuple[int, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)) -> None:
+        self.clock, self.label, self.shutdown_s, self.honours = clock, label, shutdown_s, honours
+        self.signals: list[tuple[float, int]] = []
+        self.ends_at: float | None = None
+        self.code: int | None = None
+        self.noted: str | None = None
+
+    @property
+    def returncode(self) -> int | None:
+        return self.code if not self.is_alive() else None
+
+    def is_alive(self) -> bool:
+        return self.ends_at is None or self.clock() < self.ends_at
+
+    def send_signal(self, signum: int) -> None:
+        assert self.is_alive(), f"{self.label} signalled after it ended"
+        self.signals.append((self.clock(), signum))
+        if signum == signal.SIGKILL:
+            self.ends_at, self.code = self.clock(), -signal.SIGKILL
+        elif signum in self.honours and self.ends_at is None:
+            self.ends_at, self.code = self.clock() + self.shutdown_s, 0
+
+    def sample_peak_rss(self) -> float | None:
+        return None
+
+    def note_stopped(self, ended_by: str) -> None:
+        self.noted = ended_by
+
+
+def test_a_group_stop_takes_the_slowest_shutdown_not_the_sum() -> None:
+    from ur5_smfc.launch.process import GroupStop
+
+    clock = _FakeClock()
+    nodes = [_FakeNode(clock, name, s) for name, s in (("a", 1.5), ("b", 1.4), ("c", 0.2))]
+    stop = GroupStop(nodes, 10.0, clock=clock, sleep=clock.sleep, poll_s=0.005)
+    t0 = clock()
+    stop.begin()
+    stop.begin()  # idempotent: one signal each
+    assert all(n.signals == [(t0, signal.SIGINT)] for n in nodes)
+    codes = stop.finish()
+    assert codes == {"a": 0, "b": 0, "c": 0}
+    assert 1.5 <= clock() - t0 <= 1.5 + 0.006  # the slowest, within a poll period (sequential: 3.1 s)
+    assert [n.noted for n in nodes] == ["SIGINT"] * 3 and all(len(n.signals) == 1 for n in nodes)
+
+
+def test_a_group_stop_escalates_per_stage_from_the_first_signal() -> None:
+    from ur5_smfc.launch.process import GroupStop
+
+    clock = _FakeClock()
+    deaf = _FakeNode(clock, "deaf", 0.1, honours=(signal.SIGKILL,))
+    term = _FakeNode(clock, "term", 0.5, honours=(signal.SIGTERM,))
+    gone = _FakeNode(clock, "gone", 0.0)
+    gone.ends_at, gone.code = clock(), 3  # had ended on its own: never signalled
+    stop = GroupStop([deaf, term, gone], 2.0, kill_wait_s=1.0, clock=clock, sleep=clock.sleep)
+    t0 = clock()
+    stop.begin()
+    clock.sleep(0.7)  # the caller's own work between begin and finish counts against the stage
+    codes = stop.finish()
+    assert codes == {"deaf": -signal.SIGKILL, "term": 0, "gone": 3}
+    assert [s for _, s in term.signals] == [signal.SIGINT, signal.SIGTERM]
+    assert [s for _, s in deaf.signals] == [signal.SIGINT, signal.SIGTERM, signal.SIGKILL]
+    assert term.signals[1][0] - t0 == pytest.approx(2.0, abs=0.01)  # SIGTERM one deadline after SIGINT
+    assert deaf.signals[2][0] - term.signals[1][0] == pytest.approx(2.0, abs=0.01)
+    assert gone.signals == [] and (deaf.noted, term.noted, gone.noted) == ("SIGKILL", "SIGTERM", "exited")
+
+
+def test_a_process_that_survives_sigkill_is_named() -> None:
+    from ur5_smfc.launch.errors import LaunchError
+    from ur5_smfc.launch.process import GroupStop
+
+    clock = _FakeClock()
+    ghost = _FakeNode(clock, "ghost", 0.0, honours=())
+    ghost.send_signal = lambda signum: ghost.signals.append((clock(), signum))  # type: ignore[method-assign]
+    with pytest.raises(LaunchError, match="ghost survived SIGKILL for 1.0 s"):
+        GroupStop([ghost], 0.5, kill_wait_s=1.0, clock=clock, sleep=clock.sleep).finish()
+
+
+def test_bad_group_stop_deadlines_are_refused() -> None:
+    from ur5_smfc.core.errors import ConfigurationError
+    from ur5_smfc.launch.process import GroupStop
+
+    for kwargs in ({"timeout_s": 0.0}, {"timeout_s": float("inf")}, {"timeout_s": 1.0, "poll_s": -1.0},
+                   {"timeout_s": 1.0, "kill_wait_s": True}):
+        with pytest.raises(ConfigurationError, match="is invalid: expected a positive, finite number of seconds"):
+            GroupStop([], **kwargs)  # type: ignore[arg-type]
+
+
+def test_the_recorders_close_deadline_follows_what_it_recorded_not_the_runs_length() -> None:
+    from ur5_smfc.core.errors import ConfigurationError
+    from ur5_smfc.launch.experiment_run import (
+        RECORDER_CLOSE_S_PER_MIB,
+        RECORDER_DRAIN_TIMEOUT_S,
+        recorder_close_timeout_s,
+    )
+
+    mib = 2**20
+    empty = recorder_close_timeout_s(0, 10.0)
+    assert empty == pytest.approx(10.0 + RECORDER_DRAIN_TIMEOUT_S + RECORDER_CLOSE_S_PER_MIB / 16)
+    # linear in the bytes recorded: 2 MiB (a second of the stack's traffic, whatever the run's
+    # planned length) cost the same wherever they come from
+    assert recorder_close_timeout_s(2 * mib, 10.0) - empty == pytest.approx(2 * RECORDER_CLOSE_S_PER_MIB)
+    assert recorder_close_timeout_s(600 * mib, 10.0) - recorder_close_timeout_s(598 * mib, 10.0) == pytest.approx(
+        2 * RECORDER_CLOSE_S_PER_MIB)
+    assert recorder_close_timeout_s(mib, 1.0, drain_timeout_s=0.5, pending_chunk_bytes=0) == pytest.approx(
+        1.5 + RECORDER_CLOSE_S_PER_MIB)
+    for args in ((-1, 10.0), (1.5, 10.0), (0, -1.0), (0, float("nan"))):
+        with pytest.raises(ConfigurationError, match="is invalid"):
+            recorder_close_timeout_s(*args)  # type: ignore[arg-type]

@@ -40,12 +40,14 @@ from ur5_smfc.core.simulation import initial_joint_positions
 from ur5_smfc.launch.cpu_latency import CpuLatencyRequest
 from ur5_smfc.launch.environment import DDS_TRANSPORTS, TRANSPORT_VARIABLE, acquire_domain, dds_transport
 from ur5_smfc.launch.errors import ProcessStartError
-from ur5_smfc.launch.process import NodeProcess, write_params_file
+from ur5_smfc.launch.process import GroupStop, NodeProcess, write_params_file
 from ur5_smfc.launch.readiness import ReadinessProbe
 from ur5_smfc.launch.sleep_loop import start_sleep_loop
 
 __all__ = [
     "NODES",
+    "RECORDER_CLOSE_S_PER_MIB",
+    "RECORDER_DRAIN_TIMEOUT_S",
     "ProgressCallback",
     "NodeDiedError",
     "RunError",
@@ -55,6 +57,7 @@ __all__ = [
     "expected_connections",
     "node_parameters",
     "by_hand_parameters",
+    "recorder_close_timeout_s",
     "run_experiment",
     "run_transport",
 ]
@@ -67,6 +70,15 @@ NODES: tuple[tuple[str, str], ...] = (
     ("ekf_ik", "ekf_ik"),
     ("trajectory_publisher", "trajectory_publisher"),
 )
+
+#: The recorder's ``drain_timeout_s`` (its default, which the run's parameter file keeps) [s].
+RECORDER_DRAIN_TIMEOUT_S = 2.0
+
+#: Allowance of the recorder's close per MiB of bag on disk when its stop begins [s/MiB]:
+#: the close reads the recording back to derive the viewer topics, writes them, the last
+#: chunk, the summary and the footer. Measured: 0.04 to 0.13 s of derivation for 2 to 9 MB
+#: bags (docs/faults.md), so 0.1 s/MiB leaves a margin of about seven.
+RECORDER_CLOSE_S_PER_MIB = 0.1
 
 ProgressCallback = Callable[[float, float, str], None]
 #: Called once time has started, with the PID of every node by name.
@@ -431,6 +443,38 @@ def _baseline_ratios(summary: Mapping[str, Any]) -> dict[str, float | None]:
     return out
 
 
+def recorder_close_timeout_s(
+    recorded_bytes: int, stop_timeout_s: float, drain_timeout_s: float = RECORDER_DRAIN_TIMEOUT_S,
+    pending_chunk_bytes: int = 64 * 1024,
+) -> float:
+    """Per-signal deadline [s] of the recorder's stop, from what it has left to do: its drain
+    (at most ``drain_timeout_s``), then the close's work on what it recorded
+    (:data:`RECORDER_CLOSE_S_PER_MIB` per MiB of ``recorded_bytes``, the size of its
+    ``.mcap`` when the stop begins, plus its ``pending_chunk_bytes``), and ``stop_timeout_s``
+    of margin. It depends on what there is to write, never on the run's planned length: a
+    long run stopped early by a dead node gets the deadline of a short one.
+
+    Raises:
+        ConfigurationError: a negative size or deadline.
+    """
+    for name, value in (("recorded_bytes", recorded_bytes), ("pending_chunk_bytes", pending_chunk_bytes)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ConfigurationError(name, value, "a number of bytes >= 0")
+    for name, seconds in (("stop_timeout_s", stop_timeout_s), ("drain_timeout_s", drain_timeout_s)):
+        if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not 0 <= seconds < math.inf:
+            raise ConfigurationError(name, seconds, "a finite number of seconds >= 0")
+    mib = (recorded_bytes + pending_chunk_bytes) / 2**20
+    return float(stop_timeout_s) + float(drain_timeout_s) + RECORDER_CLOSE_S_PER_MIB * mib
+
+
+def _recorded_bytes(bag_path: Path) -> int:
+    """Size [bytes] of the recorder's ``.mcap`` now (0 when it has none yet)."""
+    try:
+        return (bag_path / f"{bag_path.name}.mcap").stat().st_size
+    except OSError:
+        return 0
+
+
 def _bag_completeness(bag_path: Path, recorder_exit: int | None) -> dict[str, Any]:
     """The bag's account per topic (:mod:`ur5_smfc.bag.completeness`); read through recovery
     when the recorder did not end cleanly."""
@@ -497,6 +541,7 @@ def run_experiment(
     fifo_plan: tuple[int, set[int] | None] | None = None  # real time: the loop's (priority, CPUs)
     fifo_before: dict[str, Any] | None = None  # the FIFO sleep loop's window before the run
     latency = CpuLatencyRequest(options.cpu_latency_us) if options.cpu_latency_us is not None else None
+    survivors: GroupStop | None = None  # after a failure: every node but the recorder, stopped at once
     with acquire_domain() as domain, (latency or contextlib.nullcontext()):
         summary["ros_domain_id"] = domain.domain_id
         if latency is not None:
@@ -579,6 +624,10 @@ def run_experiment(
                     for p in processes:
                         if not p.is_alive():
                             summary["failed_node"] = {"node": p.label, "pid": p.pid, "exit_status": p.returncode}
+                            # the others' clean shutdown begins now, all at once (the recorder
+                            # keeps recording until they are gone)
+                            survivors = GroupStop(processes[1:], options.stop_timeout_s)
+                            survivors.begin()
                             raise NodeDiedError(p.label, p.pid, p.returncode, p.log_tail(), during)
                     elapsed = time.monotonic() - t_start
                     if elapsed > limit:
@@ -612,12 +661,16 @@ def run_experiment(
             for p in processes:
                 p.sample_peak_rss()
             exit_codes: dict[str, int | None] = {}
-            for p in reversed(processes[1:]):
-                exit_codes[p.label] = p.stop(options.stop_timeout_s) if p.is_alive() else p.returncode
+            if completed and survivors is None:  # the run's end: upstream first, each in turn
+                for p in reversed(processes[1:]):
+                    exit_codes[p.label] = p.stop(options.stop_timeout_s) if p.is_alive() else p.returncode
+            else:  # a failure: every node at once, so the slowest shutdown bounds the stop, not their sum
+                survivors = survivors or GroupStop(processes[1:], options.stop_timeout_s)
+                codes = survivors.finish()
+                exit_codes.update((p.label, codes[p.label]) for p in reversed(processes[1:]))
             if processes:
                 recorder = processes[0]
-                # closing a bag takes about 60 us a recorded state (the viewer topics are derived then)
-                close_s = options.stop_timeout_s + 0.1 * config.duration_s
+                close_s = recorder_close_timeout_s(_recorded_bytes(bag_path), options.stop_timeout_s)
                 exit_codes[recorder.label] = recorder.stop(close_s) if recorder.is_alive() else recorder.returncode
             summary["exit_codes"] = exit_codes
             summary["pids"] = {p.label: p.pid for p in processes}

@@ -21,10 +21,10 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import IO, Literal
+from typing import IO, Literal, Protocol
 
 import yaml
 
@@ -34,7 +34,10 @@ from ur5_smfc.launch.errors import LaunchError, ProcessStartError
 
 __all__ = [
     "PACKAGE",
+    "STOP_SIGNALS",
+    "GroupStop",
     "NodeProcess",
+    "Stoppable",
     "format_parameter_value",
     "read_peak_rss_mb",
     "resolve_executable",
@@ -48,6 +51,9 @@ PACKAGE = "ur5_smfc"
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _KILL_WAIT_S = 5.0  # after SIGKILL the kernel ends the process; this only bounds the wait
+
+STOP_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
+"""The stages of a stop: the node's clean shutdown, then SIGTERM, then SIGKILL."""
 
 
 def resolve_executable(name: str, *, prefix: Path | None = None) -> Path:
@@ -403,6 +409,14 @@ class NodeProcess:
         self._close_logs()
         return popen.returncode
 
+    def note_stopped(self, ended_by: str) -> None:
+        """Record how a stop from outside (:class:`GroupStop`) ended the process: the name of
+        the signal whose stage it ended in, or ``exited`` (it had ended on its own); close
+        its log files."""
+        if self.ended_by is None:
+            self.ended_by = ended_by
+        self._close_logs()
+
     def _close_logs(self) -> None:
         for f in self._logs:
             f.close()
@@ -450,3 +464,122 @@ def stop_all(processes: Iterable[NodeProcess], timeout_s: float = 5.0) -> dict[s
     if first is not None:
         raise first
     return codes
+
+
+class Stoppable(Protocol):
+    """What :class:`GroupStop` needs of a process (:class:`NodeProcess` has it)."""
+
+    label: str
+
+    @property
+    def returncode(self) -> int | None:
+        """Exit code once ended, else None."""
+
+    def is_alive(self) -> bool:
+        """Whether the process runs."""
+
+    def send_signal(self, signum: int) -> None:
+        """Send ``signum`` by PID."""
+
+    def sample_peak_rss(self) -> float | None:
+        """Sample the peak RSS while alive."""
+
+    def note_stopped(self, ended_by: str) -> None:
+        """Record how the stop ended it."""
+
+
+class GroupStop:
+    """Stop several processes at once: each stage of :data:`STOP_SIGNALS` goes to every
+    process still alive at the same moment, and the stage ends when none is left or at its
+    deadline, ``timeout_s`` after its signal (SIGKILL's: ``kill_wait_s``).
+
+    So the stop takes as long as the slowest process's own shutdown, not the sum of them:
+    at most ``2 timeout_s + kill_wait_s`` in all, whatever the number of processes.
+    :meth:`begin` sends the first stage's signal only (call it as soon as the stop is
+    decided); :meth:`finish` sends it if :meth:`begin` did not, then waits, escalating.
+    A process is signalled once a stage and never again after it ended (by its PID,
+    through :meth:`Stoppable.send_signal`).
+
+    Args:
+        processes: the processes, in any order (their labels name them in the result).
+        timeout_s: deadline of the SIGINT and the SIGTERM stage [s], from its signal.
+        kill_wait_s: deadline of the SIGKILL stage [s].
+        clock: monotonic time [s] (injected in tests).
+        sleep: waits ``seconds`` (injected in tests, together with ``clock``).
+        poll_s: period of the checks whether the processes ended [s].
+
+    Raises:
+        ConfigurationError: a deadline or the poll period is not a positive number.
+    """
+
+    def __init__(
+        self,
+        processes: Iterable[Stoppable],
+        timeout_s: float,
+        *,
+        kill_wait_s: float = _KILL_WAIT_S,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+        poll_s: float = 0.005,
+    ) -> None:
+        for name, value in (("timeout_s", timeout_s), ("kill_wait_s", kill_wait_s), ("poll_s", poll_s)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or math.isinf(value):
+                raise ConfigurationError(name, value, "a positive, finite number of seconds")
+        self.processes = list(processes)
+        self.timeout_s = float(timeout_s)
+        self.kill_wait_s = float(kill_wait_s)
+        self._clock = clock
+        self._sleep = sleep
+        self._poll_s = float(poll_s)
+        self.begun_at_s: float | None = None
+        """Clock time [s] of the first stage's signal (None before :meth:`begin`)."""
+        self.ended_by: dict[str, str] = {}
+        """label -> ``exited`` (ended before the stop) or the signal of the stage it ended in."""
+        self._signalled: list[Stoppable] = []
+
+    def begin(self) -> None:
+        """Send SIGINT to every process still alive (the peak RSS sampled first); idempotent."""
+        if self.begun_at_s is not None:
+            return
+        self._signalled = []
+        for process in self.processes:
+            if process.is_alive():
+                process.sample_peak_rss()
+                self._signalled.append(process)
+            else:
+                self.ended_by[process.label] = "exited"
+        self.begun_at_s = self._clock()
+        for process in self._signalled:
+            process.send_signal(STOP_SIGNALS[0])
+
+    def finish(self) -> dict[str, int | None]:
+        """Run the stop to its end (see the class doc); return label -> exit code.
+
+        Raises:
+            LaunchError: a process survived SIGKILL for ``kill_wait_s`` (should not happen).
+        """
+        self.begin()
+        assert self.begun_at_s is not None
+        alive = list(self._signalled)
+        started = self.begun_at_s
+        for stage, signum in enumerate(STOP_SIGNALS):
+            if stage > 0:
+                started = self._clock()
+                for process in alive:
+                    process.send_signal(signum)
+            deadline = started + (self.kill_wait_s if signum == signal.SIGKILL else self.timeout_s)
+            while True:
+                for process in [p for p in alive if not p.is_alive()]:
+                    alive.remove(process)
+                    self.ended_by[process.label] = signum.name
+                if not alive or self._clock() >= deadline:
+                    break
+                self._sleep(min(self._poll_s, max(0.0, deadline - self._clock())))
+            if not alive:
+                break
+        if alive:
+            names = ", ".join(p.label for p in alive)
+            raise LaunchError(f"{names} survived SIGKILL for {self.kill_wait_s} s")
+        for process in self.processes:
+            process.note_stopped(self.ended_by[process.label])
+        return {p.label: p.returncode for p in self.processes}
