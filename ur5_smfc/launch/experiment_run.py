@@ -76,8 +76,9 @@ RECORDER_DRAIN_TIMEOUT_S = 2.0
 
 #: Allowance of the recorder's close per MiB of bag on disk when its stop begins [s/MiB]:
 #: the close reads the recording back to derive the viewer topics, writes them, the last
-#: chunk, the summary and the footer. Measured: 0.04 to 0.13 s of derivation for 2 to 9 MB
-#: bags (docs/faults.md), so 0.1 s/MiB leaves a margin of about seven.
+#: chunk, the summary and the footer. Measured: 0.015 s/MiB (0.13 s for a 9 MB lockstep bag);
+#: 9.8 s for a 3-minute real-time bag (docs/faults.md), about 0.05 s/MiB at the stack's
+#: 1.1 MB/s: twice that.
 RECORDER_CLOSE_S_PER_MIB = 0.1
 
 ProgressCallback = Callable[[float, float, str], None]
