@@ -25,6 +25,7 @@ import sys
 import threading
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import pytest
 import yaml
@@ -34,6 +35,7 @@ from ur5_smfc.launch.environment import (
     FASTDDS_PROFILE_VARIABLES,
     FASTDDS_UDP_PROFILE_XML,
     TRANSPORT_VARIABLE,
+    WRITER_HEARTBEAT_PERIOD_S,
     acquire_domain,
     apply_transport,
     child_environment,
@@ -58,27 +60,43 @@ def test_every_node_process_gets_the_udp_profile(tmp_path: Path) -> None:
     assert {node.env[name] for name in FASTDDS_PROFILE_VARIABLES} == {str(fastdds_profile_path())}
     with acquire_domain(lock_dir=tmp_path / "locks") as lease:  # a lockstep run's nodes: shared memory
         default = NodeProcess("ur5_hardware", domain=lease, log_dir=tmp_path, transport="default")
-    assert not any(default.env.get(name) == str(fastdds_profile_path()) for name in FASTDDS_PROFILE_VARIABLES)
+    assert {default.env[name] for name in FASTDDS_PROFILE_VARIABLES} == {str(fastdds_profile_path(transport="default"))}
     assert node.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
 
 
-def test_the_default_transport_leaves_fast_dds_alone_and_bad_choices_are_refused() -> None:
+def test_the_default_transport_keeps_a_profile_of_the_users_and_bad_choices_are_refused() -> None:
     base = {"PATH": "/bin", TRANSPORT_VARIABLE: "default", "FASTRTPS_DEFAULT_PROFILES_FILE": "/mine.xml"}
     env = child_environment(7, base=base)
     assert env["FASTRTPS_DEFAULT_PROFILES_FILE"] == "/mine.xml" and "FASTDDS_DEFAULT_PROFILES_FILE" not in env
-    # the project's own profile, taken from an earlier call or a shell's exports, is dropped
+    # the udp profile, taken from an earlier call or a shell's exports, gives way to the default one
+    default_profile = str(fastdds_profile_path(transport="default"))
     ours = child_environment(7, base={"PATH": "/bin"})
     env = child_environment(7, base={**ours, TRANSPORT_VARIABLE: "default"})
-    assert not set(FASTDDS_PROFILE_VARIABLES) & set(env)
+    assert {env[name] for name in FASTDDS_PROFILE_VARIABLES} == {default_profile}
     here = {**ours, TRANSPORT_VARIABLE: "default"}
-    assert apply_transport(here) == "default" and not set(FASTDDS_PROFILE_VARIABLES) & set(here)
+    assert apply_transport(here) == "default" and {here[name] for name in FASTDDS_PROFILE_VARIABLES} == {default_profile}
     assert apply_transport(here | {TRANSPORT_VARIABLE: "udp"}) == "udp"
-    assert transport_variables("default") == {}
+    assert transport_variables("default") == {name: default_profile for name in FASTDDS_PROFILE_VARIABLES}
+    with pytest.raises(ConfigurationError, match="transport='shm'"):
+        fastdds_profile_path(transport="shm")
     assert dds_transport({}) == dds_transport({TRANSPORT_VARIABLE: ""}) == "udp"
     with pytest.raises(ConfigurationError, match=f"{TRANSPORT_VARIABLE}='shm' is invalid: expected udp or default"):
         child_environment(7, base={TRANSPORT_VARIABLE: "shm"})
     with pytest.raises(ConfigurationError, match="transport='tcp'"):
         transport_variables("tcp")
+
+
+@pytest.mark.parametrize("transport", ["udp", "default"])
+def test_both_profiles_set_the_writers_heartbeat_period(tmp_path: Path, transport: str) -> None:
+    root = ElementTree.fromstring(fastdds_profile_path(tmp_path, transport).read_bytes())
+    ns = {"dds": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    writers = root.findall("dds:profiles/dds:data_writer", ns)
+    assert [w.get("is_default_profile") for w in writers] == ["true"]
+    period = writers[0].find("dds:times/dds:heartbeatPeriod", ns)
+    seconds = int(period.find("dds:sec", ns).text) + int(period.find("dds:nanosec", ns).text) * 1e-9
+    assert seconds == pytest.approx(WRITER_HEARTBEAT_PERIOD_S) and 0.0 < seconds < 1.0  # within the shutdown flush's 1 s
+    participants = root.findall("dds:profiles/dds:participant", ns)
+    assert len(participants) == (1 if transport == "udp" else 0)  # default: rmw_fastrtps's own transports
 
 
 def test_the_profile_file_is_rewritten_when_it_differs(tmp_path: Path) -> None:

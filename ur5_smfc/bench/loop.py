@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ur5_smfc.bench.hot_path import CpuSampler
 from ur5_smfc.launch.cpu_latency import CpuLatencyRequest
 
 __all__ = [
@@ -36,6 +37,7 @@ __all__ = [
     "loop_figures",
     "lockstep_figures",
     "realtime_figures",
+    "realtime_series",
     "pingpong_figures",
     "machine_figures",
 ]
@@ -397,17 +399,39 @@ def _run(
     mode: str,
     run_dir: Path | None,
     progress: Callable[[float, float, str], None] | None,
+    sampler: CpuSampler | None = None,
 ) -> dict[str, Any]:
+    """``run_and_analyse`` of the experiment in ``mode``; ``sampler`` follows the nodes' CPU
+    time from the moment time starts (its samples stop with the run)."""
     from ur5_smfc.core.experiment import experiment_from_dict
     from ur5_smfc.launch.experiment_run import RunOptions
     from ur5_smfc.stack_run import run_and_analyse
 
     config = experiment_from_dict(raw or DEFAULT_EXPERIMENT)
-    if run_dir is not None:
-        out = Path(run_dir) / mode
-        return run_and_analyse(config, out, RunOptions(mode=mode), progress=progress)
-    with tempfile.TemporaryDirectory(prefix=f"ur5_smfc-bench-{mode}-") as tmp:
-        return run_and_analyse(config, tmp, RunOptions(mode=mode), progress=progress)
+    on_start = sampler.start if sampler is not None else None
+    try:
+        if run_dir is not None:
+            out = Path(run_dir) / mode
+            return run_and_analyse(config, out, RunOptions(mode=mode), progress=progress, on_start=on_start)
+        with tempfile.TemporaryDirectory(prefix=f"ur5_smfc-bench-{mode}-") as tmp:
+            return run_and_analyse(config, tmp, RunOptions(mode=mode), progress=progress, on_start=on_start)
+    finally:
+        if sampler is not None:
+            sampler.stop()
+
+
+def _cpu_per_step(sampler: CpuSampler, summary: dict[str, Any]) -> dict[str, float] | None:
+    """CPU [us] each node used per step over the middle 80 % of the run's wall time
+    (time started at ``sampler.started_at``; its start and end left out)."""
+    wall, steps = summary.get("wall_time_s"), summary.get("steps_planned")
+    if sampler.started_at is None or not wall or not steps:
+        return None
+    t0 = sampler.started_at
+    used = sampler.used_s(t0 + 0.1 * wall, t0 + 0.9 * wall)
+    per_step = {label: cpu / (0.8 * steps) * 1e6 for label, cpu in used.items()}
+    if per_step:
+        per_step["all_nodes"] = sum(per_step.values())
+    return per_step
 
 
 def _json_ready(value: Any) -> Any:
@@ -462,14 +486,16 @@ def lockstep_figures(
     from ur5_smfc.launch.experiment_run import RunOptions, run_transport
 
     transport = run_transport(RunOptions(mode="lockstep"))  # the baselines on the run's own transport
+    sampler = CpuSampler()
     with CpuLatencyRequest(0) as request:
         held = request.held
         before = pingpong_figures(pingpong_s, transport=transport)
         before_bytes = pingpong_figures(pingpong_s, transport=transport, raw=True)
-        summary = _run(raw, "lockstep", run_dir, progress)
+        summary = _run(raw, "lockstep", run_dir, progress, sampler)
         after = pingpong_figures(pingpong_s, transport=transport)
         after_bytes = pingpong_figures(pingpong_s, transport=transport, raw=True)
     out = _run_figures(summary)
+    out["cpu_us_per_step"] = _cpu_per_step(sampler, summary)
     out["cpu_latency_request"] = {"held": held, "refusal": request.refusal}
     baseline = 0.5 * (before["round_trips_per_s"] + after["round_trips_per_s"])
     out["pingpong_baseline"] = {"before": before, "after": after, "round_trips_per_s_mean": baseline}
@@ -486,12 +512,32 @@ def realtime_figures(
     raw: dict[str, Any] | None = None,
     run_dir: Path | None = None,
     progress: Callable[[float, float, str], None] | None = None,
+    pingpong_s: float = 3.0,
 ) -> dict[str, Any]:
     """The experiment (default: :data:`DEFAULT_EXPERIMENT`) in real time: late and missing
     commands, latency and period percentiles, and the two 1 kHz sleep loops that
-    ``run_experiment`` runs as baselines (bare, beside the run; scheduled as the hardware, alone before and after it)."""
-    summary = _run(raw, "realtime", run_dir, progress)
+    ``run_experiment`` runs as baselines (bare, beside the run; scheduled as the hardware,
+    alone before and after it); the bytes ping-pong on the run's transport before and after
+    (``latency_p50_to_bytes_round_trip``: the latency's median over the round trip's); E_p
+    against the in-process loop's (lockstep's, bit for bit: ``E_p_to_lockstep``)."""
+    from ur5_smfc.core.experiment import experiment_from_dict
+    from ur5_smfc.core.simulation import simulate
+    from ur5_smfc.launch.experiment_run import RunOptions, run_transport
+
+    transport = run_transport(RunOptions(mode="realtime"))  # the baselines on the run's own transport
+    with CpuLatencyRequest(0):
+        before_bytes = pingpong_figures(pingpong_s, transport=transport, raw=True)
+        summary = _run(raw, "realtime", run_dir, progress)
+        after_bytes = pingpong_figures(pingpong_s, transport=transport, raw=True)
     out = _run_figures(summary)
+    floor_us = 0.5 * (before_bytes["round_trip_us"]["median_us"] + after_bytes["round_trip_us"]["median_us"])
+    out["pingpong_bytes_baseline"] = {"before": before_bytes, "after": after_bytes, "median_round_trip_us_mean": floor_us}
+    latency = out.get("latency_p50_us")
+    out["latency_p50_to_bytes_round_trip"] = latency / floor_us if latency else None
+    # lockstep is bit for bit the in-process loop: its E_p is the reference of the real-time run's
+    reference = simulate(experiment_from_dict(raw or DEFAULT_EXPERIMENT)).metrics().position_error_m
+    out["E_p_lockstep"] = float(reference)
+    out["E_p_to_lockstep"] = out["E_p"] / reference if out.get("E_p") is not None else None
     timing = out["command_timing"]
     out["late_or_missing_fraction"] = timing.get("late_or_missing_fraction")
     out["period_p50_us"] = timing.get("period_p50_us")
@@ -504,6 +550,52 @@ def realtime_figures(
     out["hardware_final"] = summary.get("hardware_final")
     out["machine"] = machine_figures()
     return _json_ready(out)
+
+
+def realtime_series(
+    runs: int,
+    raw: dict[str, Any] | None = None,
+    run_dir: Path | None = None,
+    pingpong_s: float = 3.0,
+) -> dict[str, Any]:
+    """:func:`realtime_figures` ``runs`` times in a row, each with its own baselines, and
+    the series' figures: late or missing (median, max) against the FIFO sleep loop's missed
+    periods in the same windows, protective stops, the latency's ratio to the bytes round
+    trip (median, max), and the runs whose E_p is within 5 % of lockstep's."""
+    if runs < 1:
+        raise ValueError(f"runs must be >= 1, got {runs}")
+    each = []
+    for i in range(runs):
+        figures = realtime_figures(raw, None if run_dir is None else Path(run_dir) / f"run{i:02d}", pingpong_s=pingpong_s)
+        fifo = figures.get("baseline_sleep_loop_fifo") or {}
+        windows = [w.get("missed_fraction") for w in (fifo.get("before") or {}, fifo.get("after") or {})]
+        windows = [w for w in windows if w is not None]
+        each.append({
+            "late_or_missing_fraction": figures.get("late_or_missing_fraction"),
+            "fifo_floor_missed_fraction": max(windows) if windows else None,
+            "protective_stops": int((figures.get("hardware_final") or {}).get("protective_stops", -1)),
+            "latency_p50_us": figures.get("latency_p50_us"),
+            "latency_p50_to_bytes_round_trip": figures.get("latency_p50_to_bytes_round_trip"),
+            "E_p": figures.get("E_p"),
+            "E_p_to_lockstep": figures.get("E_p_to_lockstep"),
+        })
+
+    def column(key: str) -> np.ndarray:
+        return np.array([r[key] for r in each if r[key] is not None], dtype=float)
+
+    late, ratio, ep = column("late_or_missing_fraction"), column("latency_p50_to_bytes_round_trip"), column("E_p_to_lockstep")
+    floor = column("fifo_floor_missed_fraction")
+    return _json_ready({
+        "runs": each,
+        "late_or_missing_median": float(np.median(late)) if late.size else None,
+        "late_or_missing_max": float(late.max()) if late.size else None,
+        "fifo_floor_median": float(np.median(floor)) if floor.size else None,
+        "runs_with_protective_stop": sum(1 for r in each if r["protective_stops"] != 0),
+        "latency_to_bytes_round_trip_median": float(np.median(ratio)) if ratio.size else None,
+        "latency_to_bytes_round_trip_max": float(ratio.max()) if ratio.size else None,
+        "runs_E_p_within_5_percent": int(np.sum(np.abs(ep - 1.0) <= 0.05)),
+        "machine": machine_figures(),
+    })
 
 
 def _main(argv: list[str] | None = None) -> int:

@@ -35,9 +35,11 @@ __all__ = [
     "DEFAULT_LOCK_DIR",
     "DOMAIN_ID_RANGE",
     "FASTDDS_PROFILE_VARIABLES",
+    "FASTDDS_DEFAULT_PROFILE_XML",
     "FASTDDS_UDP_PROFILE_XML",
     "ISOLATION_VARIABLES",
     "TRANSPORT_VARIABLE",
+    "WRITER_HEARTBEAT_PERIOD_S",
     "DomainLease",
     "acquire_domain",
     "apply_transport",
@@ -64,12 +66,35 @@ TRANSPORT_VARIABLE = "UR5_SMFC_DDS_TRANSPORT"
 DDS_TRANSPORTS: tuple[str, ...] = ("udp", "default")
 """``udp`` (the default): every node takes user data on UDP loopback only (the profile
 :data:`FASTDDS_UDP_PROFILE_XML`); ``default``: Fast DDS as rmw_fastrtps configures it (with
-loopback discovery: shared memory and UDP), and any profile the environment names."""
+loopback discovery: shared memory and UDP; :data:`FASTDDS_DEFAULT_PROFILE_XML`), or the
+profile the environment names if it names one of its own. Both profiles set the writers'
+heartbeat period (:data:`WRITER_HEARTBEAT_PERIOD_S`)."""
 
 FASTDDS_PROFILE_VARIABLES: tuple[str, ...] = ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")
 """Where Fast DDS looks for its XML profiles: 2.x (Jazzy) reads the first, 3.x the second."""
 
-FASTDDS_UDP_PROFILE_XML = """\
+WRITER_HEARTBEAT_PERIOD_S = 0.1
+"""Heartbeat period of every reliable writer [s] (Fast DDS's default: 3 s). A reader
+acknowledges what it holds when a heartbeat asks, so a node waiting at shutdown until its
+readers hold every message (``wait_for_all_acked``) waited for the next heartbeat: 1.1 to
+2.9 s here with the default, so its 1 s wait ran out even with every reader alive; about
+50 ms with 0.1 s. A lost sample is also repaired after at most this long."""
+
+_WRITER_PROFILE_XML = f"""\
+    <!-- every reliable writer asks its readers for acknowledgements every
+         {WRITER_HEARTBEAT_PERIOD_S:g} s (Fast DDS's default: 3 s): acknowledged messages are
+         known within that, and a lost one repaired (ur5_smfc.launch.environment) -->
+    <data_writer profile_name="ur5_smfc_writer" is_default_profile="true">
+      <times>
+        <heartbeatPeriod>
+          <sec>0</sec>
+          <nanosec>{int(round(WRITER_HEARTBEAT_PERIOD_S * 1e9))}</nanosec>
+        </heartbeatPeriod>
+      </times>
+    </data_writer>
+"""
+
+FASTDDS_UDP_PROFILE_XML = f"""\
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- ur5_smfc: every participant takes user data on UDP loopback only (docs/faults.md).
      rmw_fastrtps adds the shared-memory transport whatever a profile says when
@@ -91,10 +116,27 @@ FASTDDS_UDP_PROFILE_XML = """\
         </defaultUnicastLocatorList>
       </rtps>
     </participant>
-  </profiles>
+{_WRITER_PROFILE_XML}  </profiles>
 </dds>
 """
-"""The Fast DDS profile of the ``udp`` transport (a default participant profile)."""
+"""The Fast DDS profile of the ``udp`` transport (a default participant profile, and the
+writers' heartbeat period :data:`WRITER_HEARTBEAT_PERIOD_S`)."""
+
+FASTDDS_DEFAULT_PROFILE_XML = f"""\
+<?xml version="1.0" encoding="UTF-8"?>
+<!-- ur5_smfc: the default transport (shared memory and UDP, as rmw_fastrtps sets it up);
+     only the writers' heartbeat period is the project's. -->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <profiles>
+{_WRITER_PROFILE_XML}  </profiles>
+</dds>
+"""
+"""The Fast DDS profile of the ``default`` transport: the writers' heartbeat period only."""
+
+_PROFILES: dict[str, tuple[str, str]] = {
+    "udp": ("fastdds_udp_loopback.xml", FASTDDS_UDP_PROFILE_XML),
+    "default": ("fastdds_default.xml", FASTDDS_DEFAULT_PROFILE_XML),
+}
 
 
 class DomainLease:
@@ -216,21 +258,29 @@ def acquire_domain(
     )
 
 
-def fastdds_profile_path(directory: Path = DEFAULT_LOCK_DIR) -> Path:
-    """The file holding :data:`FASTDDS_UDP_PROFILE_XML` in ``directory``, written (atomically,
-    by rename) when missing or different; created world-readable, as the lock directory is
-    shared by the machine's users."""
+def fastdds_profile_path(directory: Path = DEFAULT_LOCK_DIR, transport: str = "udp") -> Path:
+    """The file holding the profile of ``transport`` (:data:`FASTDDS_UDP_PROFILE_XML`,
+    :data:`FASTDDS_DEFAULT_PROFILE_XML`) in ``directory``, written (atomically, by rename)
+    when missing or different; created world-readable, as the lock directory is shared by
+    the machine's users.
+
+    Raises:
+        ConfigurationError: ``transport`` not in :data:`DDS_TRANSPORTS`.
+    """
+    if transport not in _PROFILES:
+        raise ConfigurationError("transport", transport, " or ".join(DDS_TRANSPORTS))
+    name, text = _PROFILES[transport]
     _ensure_lock_dir(directory)
-    path = directory / "fastdds_udp_loopback.xml"
+    path = directory / name
     try:
-        if path.read_text() == FASTDDS_UDP_PROFILE_XML:
+        if path.read_text() == text:
             return path
     except OSError:
         pass
     fd, tmp = tempfile.mkstemp(dir=directory, prefix=".fastdds_", suffix=".xml")
     try:
         with os.fdopen(fd, "w") as f:
-            f.write(FASTDDS_UDP_PROFILE_XML)
+            f.write(text)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
@@ -254,18 +304,14 @@ def dds_transport(base: Mapping[str, str] | None = None) -> str:
 
 
 def transport_variables(transport: str, directory: Path = DEFAULT_LOCK_DIR) -> dict[str, str]:
-    """The variables that give a process ``transport`` (empty for ``default``): for ``udp``,
-    both profile variables naming :func:`fastdds_profile_path`. ``export`` them in a shell to
-    start nodes by hand as the project's processes run (``python -m ur5_smfc.launch.environment``).
+    """The variables that give a process ``transport``: both profile variables naming
+    :func:`fastdds_profile_path` of that transport. ``export`` them in a shell to start nodes
+    by hand as the project's processes run (``python -m ur5_smfc.launch.environment``).
 
     Raises:
         ConfigurationError: ``transport`` not in :data:`DDS_TRANSPORTS`.
     """
-    if transport not in DDS_TRANSPORTS:
-        raise ConfigurationError("transport", transport, " or ".join(DDS_TRANSPORTS))
-    if transport == "default":
-        return {}
-    path = str(fastdds_profile_path(directory))
+    path = str(fastdds_profile_path(directory, transport))
     return {name: path for name in FASTDDS_PROFILE_VARIABLES}
 
 
@@ -285,12 +331,14 @@ def apply_transport(environ: MutableMapping[str, str] | None = None) -> str:
 
 
 def _set_transport(env: MutableMapping[str, str], transport: str) -> None:
-    """``udp``: name the profile; ``default``: drop the project's profile if named (a shell
-    that took the exports, an earlier call), keep any other."""
-    ours = transport_variables("udp")
-    for name in FASTDDS_PROFILE_VARIABLES:
-        if transport == "default" and env.get(name) == ours[name]:
-            del env[name]
+    """``udp``: name its profile, whatever ``env`` named; ``default``: name its profile,
+    unless ``env`` names a profile of its own (not the project's), which is kept."""
+    ours = {str(fastdds_profile_path(DEFAULT_LOCK_DIR, t)) for t in DDS_TRANSPORTS}
+    if transport == "default" and any(env.get(name) and env[name] not in ours for name in FASTDDS_PROFILE_VARIABLES):
+        for name in FASTDDS_PROFILE_VARIABLES:
+            if env.get(name) in ours:
+                del env[name]
+        return
     env.update(transport_variables(transport))
 
 
