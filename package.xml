@@ -23,9 +23,11 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>visualization_msgs</exec_depend>
-  <!-- not imported (rclpy has no tf2_msgs wheel): the bags carry tf2_msgs/TFMessage on /tf and
-       /tf_static, written through rosbags' typestore, and `ros2 bag play` needs the type -->
+  <!-- tf2_msgs and control_msgs have no wheel: scripts/venv.sh builds them from interfaces/
+       (Jazzy's definitions); the bags carry tf2_msgs/TFMessage on /tf and /tf_static, the
+       controller serves control_msgs' FollowJointTrajectory and JointTrajectoryControllerState -->
   <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>control_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

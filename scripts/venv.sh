@@ -1,6 +1,10 @@
 #!/usr/bin/env bash
 # Create the project's virtual environment (.venv) on first use, reuse it after.
 # Reinstalls when setup.py changes. Sourced by run.sh and test.sh.
+# Then builds the interface packages no wheel ships (interfaces/: tf2_msgs, control_msgs) into
+# it, on first use and whenever their definitions, their build or the installation change
+# (scripts/build_interfaces.sh: cmake and g++, installed with apt-get only when missing and
+# running as root; otherwise it says what is missing).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$ROOT/.venv"
@@ -17,6 +21,13 @@ if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
   # compile the 1 kHz kernels once, into numba's on-disk cache (never on the 1 kHz path)
   "$VENV/bin/python" -m ur5_smfc.core.jit >&2
   echo "$WANT" > "$STAMP"
+fi
+INTERFACES_STAMP="$VENV/.ur5_smfc-interfaces-built"
+INTERFACES_WANT="$( (echo "$WANT"; cd "$ROOT" && find interfaces scripts/build_interfaces.sh -type f | LC_ALL=C sort |
+  xargs sha256sum) | sha256sum | cut -d' ' -f1)"
+if [ ! -f "$INTERFACES_STAMP" ] || [ "$(cat "$INTERFACES_STAMP")" != "$INTERFACES_WANT" ]; then
+  bash "$ROOT/scripts/build_interfaces.sh" "$VENV"
+  echo "$INTERFACES_WANT" > "$INTERFACES_STAMP"
 fi
 export PATH="$VENV/bin:$PATH"
 # Every process that touches DDS stays on loopback, in a domain of this run's own.

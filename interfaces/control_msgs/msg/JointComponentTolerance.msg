@@ -1,0 +1,16 @@
+# Tolerance of one component of a joint with several degrees of freedom (planar, floating)
+# (control_msgs 5.x, Jazzy). X_AXIS, Y_AXIS, Z_AXIS: that axis alone; TRANSLATION: the
+# Euclidean distance [m, m/s, m/s^2]; ROTATION: the angle between the quaternions
+# [rad, rad/s, rad/s^2]. Z_AXIS applies to floating joints only.
+
+uint16 X_AXIS=1
+uint16 Y_AXIS=2
+uint16 Z_AXIS=3
+uint16 TRANSLATION=4
+uint16 ROTATION=5
+
+string joint_name
+uint16 component
+float64 position
+float64 velocity
+float64 acceleration
