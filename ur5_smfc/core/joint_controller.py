@@ -16,6 +16,7 @@ See ``docs/controller.md`` (each rule and its reason).
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -26,11 +27,11 @@ from ur5_smfc.core.control import ControlLaw, NominalDynamics, hold_torque
 from ur5_smfc.core.errors import ConfigurationError
 from ur5_smfc.core.events import Event
 from ur5_smfc.core.finite import finite6
-from ur5_smfc.core.joint_reference import JointReference, LookupKind, ReferenceBuffer, TrajectoryGoal
+from ur5_smfc.core.joint_reference import JointReference, LookupKind, ReferenceBuffer, TrajectoryGoal, goal_from_points
 from ur5_smfc.core.robot import N_JOINTS
 from ur5_smfc.core.timing import check_period_s
 
-__all__ = ["ControllerConfig", "Command", "JointController", "CONTROLLER_COUNT_NAMES"]
+__all__ = ["ControllerConfig", "Command", "Answer", "JointController", "CONTROLLER_COUNT_NAMES"]
 
 #: The counters of :attr:`JointController.counts`.
 CONTROLLER_COUNT_NAMES: tuple[str, ...] = (
@@ -76,6 +77,18 @@ class Command(NamedTuple):
     torque_nm: np.ndarray
 
 
+class Answer(NamedTuple):
+    """One answered state, as :meth:`JointController.record_answers` keeps it: the state
+    stamped ``stamp_ns`` (q [rad], qd [rad/s]), the reference the law tracked for it and the
+    torque sent [N m] (the safe hold of a stale state tracks nothing and is not recorded)."""
+
+    stamp_ns: int
+    q: np.ndarray
+    qd: np.ndarray
+    reference: JointReference
+    torque_nm: np.ndarray
+
+
 class _Waiting(NamedTuple):
     stamp_ns: int
     q: np.ndarray
@@ -106,6 +119,16 @@ class JointController:
         self._hold_q: np.ndarray | None = None  # the measured position held without a goal
         self._pending_update: Any = None
         self._last_state: tuple[np.ndarray, np.ndarray] | None = None
+        self.answers: deque[Answer] | None = None  # see record_answers
+        self.answers_dropped = 0
+
+    def record_answers(self, maxlen: int) -> None:
+        """Keep the newest ``maxlen`` answers in :attr:`answers` (for a goal's tolerances and
+        feedback, taken off the 1 kHz path by whoever reads them); older ones are dropped and
+        counted in :attr:`answers_dropped`."""
+        if maxlen < 1:
+            raise ConfigurationError("maxlen", maxlen, "an integer >= 1")
+        self.answers = deque(maxlen=maxlen)
 
     # -- inputs -----------------------------------------------------------------------------------
     def on_state(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, now_ns: int) -> Command | None:
@@ -140,10 +163,13 @@ class JointController:
             return None
         return self._answer(stamp_ns, q, qd, wait=False)
 
-    def on_goal(self, goal: TrajectoryGoal, now_ns: int) -> list[Command]:
+    def on_goal(self, goal: TrajectoryGoal, now_ns: int, hold_at_end: bool = False) -> list[Command]:
         """A validated goal; returns the commands of the states that waited for it. A goal
         stamped 0 starts now: at the oldest state waiting for a reference, else at the
-        newest state's stamp (in lockstep before any answer, that is time 0 itself)."""
+        newest state's stamp (in lockstep before any answer, that is time 0 itself).
+        ``hold_at_end``: the states after its end are answered at once, holding its last
+        point (an action's goal, as joint_trajectory_controller holds it), instead of
+        waiting in lockstep for the next goal of a stream."""
         self.update()
         self.counts["goals"] += 1
         present = self._waiting[0].stamp_ns if self._waiting else self.now_ns
@@ -152,8 +178,22 @@ class JointController:
                 present, tuple(t + present for t in goal.times_ns), goal.q, goal.qd, goal.qdd, goal.interpolation
             )
         self.buffer.add(goal, self._reference_at(goal.start_ns))
-        self._gave_up = False
+        self._gave_up = hold_at_end
         return self._release(now_ns, timed_out=False)
+
+    def hold(self, now_ns: int) -> list[Command]:
+        """Hold the arm where it is: from just after the newest state on, the reference is
+        that state's measured position at rest (joint_trajectory_controller's hold position,
+        after a cancel or an abort); nothing waits for a reference until the next goal.
+        Returns the commands of states that waited (none with no state yet)."""
+        self.update()
+        self._gave_up = True
+        if self.now_ns is None or self._last_state is None:
+            return self._release(now_ns, timed_out=True)
+        start = self.now_ns + 1
+        held = goal_from_points(start, [0], np.array(self._last_state[0], dtype=float)[None, :])
+        self.buffer.add(held, self._reference_at(start))
+        return self._release(now_ns, timed_out=True)
 
     def reject_input(self, what: str, reason: str) -> None:
         """Count an unusable input (``what``: "joint state" or "goal"; never used) and report
@@ -240,6 +280,10 @@ class JointController:
         assert ref is not None
         tau, self._pending_update = self.law.torque(self.law_state, (q, qd), ref)
         self.counts["commands"] += 1
+        if self.answers is not None:
+            if len(self.answers) == self.answers.maxlen:
+                self.answers_dropped += 1
+            self.answers.append(Answer(stamp_ns, q, qd, ref, tau))
         self.buffer.prune(stamp_ns)
         if reason:
             self.counts["holds"] += 1

@@ -101,6 +101,22 @@ CONTROLLER = (
     Param("reference_timeout_s", 1.0, "lockstep: a state waits this long for its reference, then the last point "
           "is held [s]", 1e-3, 60.0),
     Param("diagnostics_period_s", 1.0, "wall period of /diagnostics [s]", 0.01, 60.0),
+    # the FollowJointTrajectory action (docs/controller.md): joint_trajectory_controller's parameters
+    Param("action_monitor_rate_hz", 20.0, "FollowJointTrajectory feedback per second of the arm's time (JTC's "
+          "action_monitor_rate) [Hz]", 0.1, 1000.0),
+    Param("state_publish_rate_hz", 50.0, "~/controller_state messages per second of the arm's time [Hz]",
+          0.1, 1000.0),
+    Param("path_tolerance_rad", [0.0] * 6, "default path tolerance of each joint's position while a goal runs "
+          "(JTC's constraints.<joint>.trajectory; 0: not checked) [rad], 6 in joint order"),
+    Param("goal_tolerance_rad", [0.0] * 6, "default goal tolerance of each joint's position (JTC's "
+          "constraints.<joint>.goal; 0: not checked) [rad], 6 in joint order"),
+    # JTC's default is 0.01; the SMFC holding a point chatters up to 0.016 rad/s in lockstep (docs/controller.md)
+    Param("stopped_velocity_tolerance_rad_s", 0.05, "default goal tolerance of every joint's velocity (JTC's "
+          "constraints.stopped_velocity_tolerance; 0: not checked) [rad/s]", 0.0, 100.0),
+    Param("goal_time_tolerance_s", 0.0, "default time after a goal's last point within which its goal tolerance "
+          "must be met (JTC's constraints.goal_time; 0: no limit) [s]", 0.0, 3600.0),
+    Param("allow_nonzero_velocity_at_trajectory_end", False, "accept action goals whose last point moves (JTC's "
+          "parameter of that name)"),
 )
 
 #: ekf_ik (sections robot.*, ik.*).
