@@ -45,6 +45,7 @@ from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, REFERENCE_QOS, stream_qos, strea
 from ur5_smfc.nodes.state_codec import JointStateCodec
 from ur5_smfc.nodes.runtime import diagnostics_timer, run_node, wall_timer
 from ur5_smfc.nodes.settings import CONTROLLER, LAWS, SUMMARIES
+from ur5_smfc.nodes.trajectory_action import TrajectoryActions
 
 __all__ = ["SmfcControllerNode", "gain_sources", "main"]
 
@@ -87,6 +88,8 @@ class SmfcControllerNode(Node):
         self.state_delay_stats = DurationStats()
         self.answer_stats = DurationStats()
         self._received_at = 0.0
+        # FollowJointTrajectory on the UR driver's names and ~/controller_state (docs/controller.md)
+        self.actions = TrajectoryActions(self, self.box, self.limits, v, self._publish_released, self._now_ns)
         self.get_logger().info(f"{law} controller ready ({config.mode})")
 
     @property
@@ -96,6 +99,7 @@ class SmfcControllerNode(Node):
 
     def on_shutdown(self) -> None:
         """Publish the final counts once the readers have every command (1 s at most); log the totals."""
+        self.actions.destroy()
         final_report([self.pub], self._publish_diagnostics, self.pub_diag)
         self.get_logger().info(f"{self.box.counts}, published {self.pub.count} commands")
 
@@ -124,10 +128,16 @@ class SmfcControllerNode(Node):
         except InvalidGoalError as err:
             self._rejected("goal", str(err))
             return
+        self.actions.on_topic_goal()
         commands = self.box.on_goal(goal, self._now_ns())
         if commands:
             self._received_at = time.perf_counter()
             self._publish(commands)
+
+    def _publish_released(self, commands: list[Command]) -> None:
+        """Send the commands of states an action's goal (or hold) released."""
+        self._received_at = time.perf_counter()
+        self._publish(commands)
 
     def _tick(self) -> None:
         if self.box.waiting:
@@ -166,6 +176,7 @@ class SmfcControllerNode(Node):
         else:
             level, message = OK, "tracking"
         values = {"law": self.law_name, "holding": holding, "hold_reason": box.hold_reason, **box.counts,
+                  **self.actions.counts, "action_goal_active": self.actions.active is not None,
                   "last_issue": box.last_issue, "pending_states": box.waiting, "goals_held": len(box.buffer),
                   "goal_start_ns": _or_minus_one(box.buffer.newest_start_ns),
                   "goal_end_ns": _or_minus_one(box.buffer.newest_end_ns),
