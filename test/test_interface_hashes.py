@@ -41,3 +41,25 @@ def test_the_python_types_are_the_built_ones() -> None:
     assert JointComponentTolerance.ROTATION == 5
     assert "output" in JointTrajectoryControllerState.get_fields_and_field_types()
     assert TFMessage.get_fields_and_field_types() == {"transforms": "sequence<geometry_msgs/TransformStamped>"}
+
+
+def test_the_bags_tf_is_the_built_type() -> None:
+    """The bags' /tf: the typestore's TFMessage is the built definition (same hash), and the
+    recorder's fast serializer writes bytes that rclpy reads as the built tf2_msgs/TFMessage."""
+    import numpy as np
+    from rclpy.serialization import deserialize_message
+    from tf2_msgs.msg import TFMessage
+
+    from ur5_smfc.bag.visualization import TF_TYPE, TfSerializer
+    from ur5_smfc.bag.writer import jazzy_typestore
+
+    assert jazzy_typestore().hash_rihs01(TF_TYPE) == UPSTREAM[TF_TYPE]
+    pose = np.eye(4)
+    pose[:3, 3] = (0.1, -0.2, 0.3)
+    data = TfSerializer([("base", "shoulder_link")]).serialize(np.array([1_500_000_000]), pose[None, None])[0]
+    msg = deserialize_message(data, TFMessage)
+    t = msg.transforms[0]
+    assert (t.header.frame_id, t.child_frame_id, t.header.stamp.sec, t.header.stamp.nanosec) == (
+        "base", "shoulder_link", 1, 500_000_000)
+    assert (t.transform.translation.x, t.transform.translation.y, t.transform.translation.z) == (0.1, -0.2, 0.3)
+    assert t.transform.rotation.w == 1.0

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import suppress
 from importlib.metadata import version as _package_version
@@ -31,7 +32,7 @@ from mcap.writer import Writer as McapFileWriter
 from rosbags.interfaces import Connection, ConnectionExtRosbag2, MessageDefinitionFormat, Qos
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.enums import CompressionMode
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from ur5_smfc.bag.errors import BagWriteError
@@ -123,7 +124,19 @@ def jazzy_typestore() -> Typestore:
     global _JAZZY
     if _JAZZY is None:
         _JAZZY = get_typestore(Stores.ROS2_JAZZY)
+        _register_built(_JAZZY, "tf2_msgs/msg/TFMessage")
     return _JAZZY
+
+
+def _register_built(store: Typestore, msgtype: str) -> None:
+    """Take ``msgtype``'s definition from the interface package the set-up built into this
+    environment (``share/<package>/msg/<Name>.msg``, scripts/build_interfaces.sh), so the
+    bags carry the real type's definition and hash; rosbags' own stays where it is absent.
+    A definition that differs from rosbags' is refused by the typestore (a wrong build)."""
+    package, _, name = msgtype.split("/")
+    path = Path(sys.prefix) / "share" / package / "msg" / f"{name}.msg"
+    if path.is_file():
+        store.register(get_types_from_msg(path.read_text(), msgtype))
 
 
 class _McapStorage:
