@@ -383,3 +383,23 @@ def test_a_preempting_goal_takes_over_at_its_stamp(user: ActionUser) -> None:
     print(f"{user.mode}: A's feedback off its closed form {off_a:.1e} rad, B's {off_b:.1e}; controller state "  # type: ignore[attr-defined]
           f"reference off A before B's stamp {before:.1e}, off B after {after:.1e}")
     assert max(off_a, off_b, before, after) < 1e-9
+
+
+def test_the_readme_sends_the_goal_this_test_sends() -> None:
+    """The README's ``ros2 action send_goal`` line: the scaled controller's name, the action
+    type, and a goal whose every key is a field of FollowJointTrajectory.Goal, the six joints
+    and three points over 2 s as this module's goals."""
+    import shlex
+
+    from control_msgs.action import FollowJointTrajectory
+
+    text = (ROOT / "README.md").read_text()
+    line = next(x for x in text.splitlines() if x.startswith("ros2 action send_goal"))
+    args = shlex.split(line)[3:]
+    assert args[:3] == ["--feedback", SCALED, "control_msgs/action/FollowJointTrajectory"]
+    goal = yaml.safe_load(args[3])
+    assert set(goal) <= set(FollowJointTrajectory.Goal.get_fields_and_field_types())
+    assert tuple(goal["trajectory"]["joint_names"]) == JOINTS
+    times = [p["time_from_start"].get("sec", 0) + p["time_from_start"].get("nanosec", 0) * 1e-9
+             for p in goal["trajectory"]["points"]]
+    assert times == pytest.approx([0.6, 1.3, 2.0], abs=1e-12)
