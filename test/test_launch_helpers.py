@@ -300,9 +300,11 @@ def test_readiness_fails_fast_when_the_node_dies(lease: DomainLease, tmp_path: P
     broken = NodeProcess("bag_recorder", domain=lease, log_dir=tmp_path, node_name="broken",
                          parameters={"topics": ["no_type_here"], "bag_path": str(tmp_path / "b")})
     with ReadinessProbe(lease) as probe, broken:
-        # the death is the error (its exit code and stderr), not the 15 s deadline's time-out
+        # the death is the error (its exit code and stderr), not the 15 s deadline's time-out. The
+        # wait is for the subscription the recorder would make: its node itself may be seen in the
+        # graph for a moment before it refuses the parameter and exits
         with pytest.raises(ProcessStartError, match=r"(?s)exited with code 2.*topics='no_type_here' is invalid"):
-            probe.wait_for_nodes(["broken"], timeout_s=15.0, watch=[broken])
+            probe.wait_for_topics({"/no_type_here": (0, 1)}, timeout_s=15.0, watch=[broken])
 
 
 def test_probe_refuses_non_loopback_discovery(monkeypatch: pytest.MonkeyPatch) -> None:
