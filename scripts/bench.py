@@ -47,7 +47,7 @@ import yaml
 from ur5_smfc.bench.hot_path import hot_path_figures
 from ur5_smfc.bench.idle import idle_figures
 from ur5_smfc.bench.ik import run_ik_benchmark
-from ur5_smfc.bench.loop import lockstep_figures, loop_figures, realtime_figures
+from ur5_smfc.bench.loop import lockstep_figures, loop_figures, realtime_figures, realtime_series
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -96,9 +96,12 @@ def lockstep_section(args: argparse.Namespace) -> dict[str, Any]:
 @section("realtime")
 def realtime_section(args: argparse.Namespace) -> dict[str, Any]:
     """The five node processes in real time (the default experiment, the paper's gains), with
-    the two 1 kHz sleep-loop baselines (bare beside the run; FIFO before and after it)."""
+    the two 1 kHz sleep-loop baselines (bare beside the run; FIFO before and after it), the
+    bytes ping-pong before and after; ``--realtime-runs N`` > 1: the series of N runs."""
     raw = yaml.safe_load((ROOT / "config" / "experiments" / "default.yaml").read_text())
-    return realtime_figures(raw, run_dir=args.run_dir)
+    if args.realtime_runs > 1:
+        return realtime_series(args.realtime_runs, raw, run_dir=args.run_dir, pingpong_s=args.pingpong_s)
+    return realtime_figures(raw, run_dir=args.run_dir, pingpong_s=args.pingpong_s)
 
 
 @section("hotpath")
@@ -138,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--run-dir", type=Path, default=None,
         help="keep the ROS runs in RUN_DIR/lockstep and RUN_DIR/realtime (default: temporary, removed)",
     )
+    loop.add_argument("--realtime-runs", type=int, default=1, help="real-time runs in a row (more than 1: the series)")
     idle = parser.add_argument_group("idle section")
     idle.add_argument("--idle-window-s", type=float, default=10.0, help="each measured window [s]")
     return parser
@@ -149,8 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.ik_poses < 1 or args.ik_analytic_poses < 1:
         print("--ik-poses and --ik-analytic-poses must be >= 1", file=sys.stderr)
         return 2
-    if args.loop_repeats < 1 or not args.pingpong_s > 0 or not args.idle_window_s > 0:
-        print("--loop-repeats must be >= 1, --pingpong-s and --idle-window-s > 0", file=sys.stderr)
+    if args.loop_repeats < 1 or args.realtime_runs < 1 or not args.pingpong_s > 0 or not args.idle_window_s > 0:
+        print("--loop-repeats and --realtime-runs must be >= 1, --pingpong-s and --idle-window-s > 0", file=sys.stderr)
         return 2
     report: dict[str, Any] = {}
     for name in args.only or list(SECTIONS):

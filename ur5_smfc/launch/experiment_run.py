@@ -23,7 +23,7 @@ import os
 import signal
 import subprocess
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -377,6 +377,7 @@ class _HardwareWatch:
         self.hardware: dict[str, str] = {}
         self.timing: dict[str, str] = {}
         self.connections: dict[str, dict[str, int]] = {}
+        self.final_reports: set[str] = set()  # nodes whose last report (``final: true``) came
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
         probe.node.create_subscription(Clock, "/clock", self._on_clock, qos)
         probe.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 50)
@@ -389,6 +390,8 @@ class _HardwareWatch:
             if status.name.endswith(": connections"):
                 node = status.name.split(":")[0]
                 self.connections[node] = {kv.key: int(kv.value) for kv in status.values if kv.value.isdigit()}
+                if any(kv.key == "final" and kv.value == "true" for kv in status.values):
+                    self.final_reports.add(node)
             if status.name in ("ur5_hardware: timing", "smfc_controller: timing"):
                 prefix = "" if status.name.startswith("ur5_hardware") else "controller_"
                 self.timing.update({prefix + kv.key: kv.value for kv in status.values})
@@ -396,6 +399,25 @@ class _HardwareWatch:
                 self.hardware = {kv.key: kv.value for kv in status.values}
                 if self.hardware.get("finished") == "true":
                     self.finished = True
+
+
+def _close_once_reported(
+    probe: ReadinessProbe, watch: _HardwareWatch, processes: Sequence[NodeProcess], bag_path: Path,
+    options: RunOptions, poll_s: float = 0.01,
+) -> GroupStop:
+    """After a death, with the survivors' stop begun: wait (``options.stop_timeout_s`` at
+    most) until every survivor has published its final report on /diagnostics or is gone,
+    then begin the recorder's stop (SIGINT; its drain takes what is still in flight) and
+    return it, so that the survivors' process teardown, after their last message, runs
+    beside the bag's close instead of before it."""
+    recorder, others = processes[0], [p for p in processes[1:] if p.is_alive()]
+    deadline = time.monotonic() + options.stop_timeout_s
+    while time.monotonic() < deadline and any(p.is_alive() and p.label not in watch.final_reports for p in others):
+        probe.spin_for(poll_s)
+    close_s = recorder_close_timeout_s(_recorded_bytes(bag_path), options.stop_timeout_s)
+    stop = GroupStop([recorder], close_s)
+    stop.begin()
+    return stop
 
 
 def _command_timing(hardware: Mapping[str, str], steps: int) -> dict[str, Any]:
@@ -543,6 +565,7 @@ def run_experiment(
     fifo_before: dict[str, Any] | None = None  # the FIFO sleep loop's window before the run
     latency = CpuLatencyRequest(options.cpu_latency_us) if options.cpu_latency_us is not None else None
     survivors: GroupStop | None = None  # after a failure: every node but the recorder, stopped at once
+    recorder_stop: GroupStop | None = None  # after a death: the recorder's, begun once the survivors reported
     with acquire_domain() as domain, (latency or contextlib.nullcontext()):
         summary["ros_domain_id"] = domain.domain_id
         if latency is not None:
@@ -629,6 +652,7 @@ def run_experiment(
                             # keeps recording until they are gone)
                             survivors = GroupStop(processes[1:], options.stop_timeout_s)
                             survivors.begin()
+                            recorder_stop = _close_once_reported(probe, watch, processes, bag_path, options)
                             raise NodeDiedError(p.label, p.pid, p.returncode, p.log_tail(), during)
                     elapsed = time.monotonic() - t_start
                     if elapsed > limit:
@@ -669,7 +693,9 @@ def run_experiment(
                 survivors = survivors or GroupStop(processes[1:], options.stop_timeout_s)
                 codes = survivors.finish()
                 exit_codes.update((p.label, codes[p.label]) for p in reversed(processes[1:]))
-            if processes:
+            if recorder_stop is not None:  # its close began once the survivors had reported
+                exit_codes.update(recorder_stop.finish())
+            elif processes:
                 recorder = processes[0]
                 close_s = recorder_close_timeout_s(_recorded_bytes(bag_path), options.stop_timeout_s)
                 exit_codes[recorder.label] = recorder.stop(close_s) if recorder.is_alive() else recorder.returncode

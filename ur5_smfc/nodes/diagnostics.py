@@ -17,7 +17,8 @@ from rclpy.publisher import Publisher
 from ur5_smfc.core.events import Event
 
 __all__ = [
-    "OK", "WARN", "ERROR", "LEVELS", "CountedPublisher", "Status", "connection_status", "diagnostic_array", "final_report", "flush",
+    "OK", "WARN", "ERROR", "LEVELS", "FINAL_FLUSH_TIMEOUT_S", "CountedPublisher", "Status", "connection_status",
+    "diagnostic_array", "final_report", "flush",
     "report_events", "timing_values",
 ]
 
@@ -121,16 +122,23 @@ def flush(publishers: Sequence[CountedPublisher | Publisher | None], timeout_s: 
     return acked
 
 
+FINAL_FLUSH_TIMEOUT_S = 0.2
+"""How long a node shutting down waits for its readers to acknowledge every message [s]:
+two heartbeat periods of the project's writers (``ur5_smfc.launch.environment``,
+``WRITER_HEARTBEAT_PERIOD_S``, 0.1 s); live readers answer the first (about 50 ms here). A
+reader that died never does: the wait is then this long, not the 1.5 s a node it was."""
+
+
 def final_report(
     publishers: Sequence[CountedPublisher | Publisher | None], publish_diagnostics: Callable[[bool], None],
-    diagnostics: Publisher, timeout_s: float = 1.0,
+    diagnostics: Publisher, timeout_s: float = FINAL_FLUSH_TIMEOUT_S,
 ) -> None:
     """A node's last words as it shuts down: wait (``timeout_s`` [s] at most) until the
     readers of ``publishers`` have every message, publish the final counts
-    (``publish_diagnostics(True)``), and wait half as long for those to be taken."""
+    (``publish_diagnostics(True)``), and wait as long again for those to be taken."""
     flush(publishers, timeout_s)
     publish_diagnostics(True)
-    flush([diagnostics], 0.5 * timeout_s)
+    flush([diagnostics], timeout_s)
 
 
 def connection_status(
