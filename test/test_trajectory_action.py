@@ -216,8 +216,12 @@ def user(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactor
         yield u
 
 
-def _stamped_goal(user: ActionUser, lead_s: float = 0.3) -> int:
-    """A stamp ``lead_s`` ahead of the arm's time (a goal stamped there starts there)."""
+def _stamped_goal(user: ActionUser) -> int:
+    """A stamp ahead of the arm's time, so that the goal arrives before it and starts there:
+    0.3 s in real time; in lockstep, where the arm's time runs several times faster than the
+    wall clock and a loaded machine delays the goal by a wall-time amount, 2 s (0.3 s was
+    passed before the goal arrived: its reference started late, off the closed form)."""
+    lead_s = 2.0 if user.mode == "lockstep" else 0.3  # type: ignore[attr-defined]
     return user.stamps[-1] + int(lead_s * 1e9)
 
 
