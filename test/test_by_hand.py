@@ -589,4 +589,4 @@ def test_an_unknown_parameter_is_refused_at_start_up_naming_it(tmp_path: Path) -
         with node:
             assert node.wait(timeout_s=DEADLINE_S) == 2
     log = node.stderr_path.read_text()
-    assert "comand_timeout_s=0.1 is invalid" in log and "did you mean command_timeout_s?" in log, log
+    assert "comand_timeout_s=0.1 is not a parameter of ur5_hardware; did you mean command_timeout_s?" in log, log

@@ -289,7 +289,7 @@ def _skip_if_the_machine_stalled(summary: dict[str, Any]) -> None:
     ("node", "parameters", "message"),
     [
         ("ur5_hardware", {"torque_limit_nm": 0.0},
-         "torque_limit_nm=0.0 is invalid: expected a parameter of ur5_hardware (no such parameter"),
+         "torque_limit_nm=0.0 is not a parameter of ur5_hardware (`ur5_hardware --help` lists them)"),
         ("ur5_hardware", {"command_timeout": 0.04}, "did you mean command_timeout_s?"),
         ("bag_recorder", {"flush_period_s": -0.5}, "flush_period_s=-0.5 is invalid: expected a value in [0.01, 60.0]"),
         ("bag_recorder", {"chunk_size_bytes": "big"}, "chunk_size_bytes='big' is invalid: expected an integer"),

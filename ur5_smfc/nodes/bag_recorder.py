@@ -43,10 +43,10 @@ from ur5_smfc.bag.visualization import ROBOT_DESCRIPTION_TOPIC, add_visualizatio
 from ur5_smfc.bag.writer import MSGTYPE_PATTERN, BagConnection, BagWriter
 from ur5_smfc.core.errors import ConfigurationError
 from ur5_smfc.core.urdf import urdf_from_parameters
-from ur5_smfc.nodes.parameters import NODE_OPTIONS, Param, declare_parameters, help_text, section  # noqa: I001
+from ur5_smfc.nodes.parameters import node_options, Param, declare_parameters, help_text, section  # noqa: I001
 from ur5_smfc.nodes.diagnostics import LEVELS, Status, diagnostic_array
 from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, LOCKSTEP_QOS
-from ur5_smfc.nodes.runtime import StopFlag, wall_timer, wants_help
+from ur5_smfc.nodes.runtime import StopFlag, configuration_error, init_node_process, wall_timer, wants_help
 from ur5_smfc.nodes.settings import BAG_RECORDER, RECORDED_TOPICS, ROBOT_DESCRIPTION_SOURCES, SUMMARIES
 
 __all__ = [
@@ -184,7 +184,7 @@ class BagRecorder(Node):
     """
 
     def __init__(self, node_name: str = "bag_recorder", **kwargs: Any) -> None:
-        super().__init__(node_name, **{**NODE_OPTIONS, **kwargs})
+        super().__init__(node_name, **{**node_options(), **kwargs})
         v = declare_parameters(self, PARAMETERS, sections=("robot",))  # robot.*, whatever the node's name
         bag_path, topics, best_effort = v["bag_path"], v["topics"], v["best_effort_topics"]
         transient_local, chunk_size, compression = v["transient_local_topics"], v["chunk_size_bytes"], v["compression"]
@@ -408,7 +408,10 @@ def main(args: Sequence[str] | None = None) -> int:
         return 0
     stop = StopFlag()
     stop.install()  # before rclpy.init, which is told not to install its own handlers
-    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+    refused = init_node_process("bag_recorder", args)
+    if refused is not None:
+        stop.restore()
+        return refused
     recorder: BagRecorder | None = None
     executor: Any = None
     status = 0
@@ -420,8 +423,7 @@ def main(args: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigurationError as err:
-        get_logger("bag_recorder").error(f"invalid configuration: {err}")
-        status = 2
+        status = configuration_error("bag_recorder", err)
     except BagWriteError as err:
         get_logger("bag_recorder").error(str(err))
         status = 1

@@ -40,7 +40,7 @@ from ur5_smfc.nodes.conversions import effort_command_message, goal_from_message
 from ur5_smfc.nodes.diagnostics import (  # noqa: I001
     OK, WARN, CountedPublisher, Status, connection_status, diagnostic_array, final_report, report_events, timing_values,
 )
-from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare_parameters, help_text, node_sections
+from ur5_smfc.nodes.parameters import node_options, declare_parameters, help_text, node_sections
 from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, REFERENCE_QOS, stream_qos, stream_writer_qos
 from ur5_smfc.nodes.state_codec import JointStateCodec
 from ur5_smfc.nodes.runtime import diagnostics_timer, run_node, wall_timer
@@ -55,14 +55,13 @@ class SmfcControllerNode(Node):
 
     def __init__(self) -> None:
         """Declare parameters, build the nominal model, the law and the controller box, subscribe."""
-        super().__init__("smfc_controller", **NODE_OPTIONS)
+        super().__init__("smfc_controller", **node_options())
         v = declare_parameters(self, CONTROLLER)
         self.lockstep = v["use_sim_time"]
         sections = node_sections(self)
         file_section = sections["controller"]
         law = v["law"] or str(file_section.get("law", "smfc"))
         controller_section = select_law(file_section, law, realtime=not self.lockstep)
-        self.get_logger().info(f"{law} law, gains: {gain_sources(file_section, law, not self.lockstep)}")
         config = ControllerConfig(
             mode="lockstep" if self.lockstep else "realtime", dt_s=check_period_s(v["dt_s"]),
             max_state_age_s=v["max_state_age_s"], hold_damping_nm_s_rad=v["hold_damping_nm_s_rad"],
@@ -73,6 +72,7 @@ class SmfcControllerNode(Node):
         nominal = nominal_model_from_config(sections["uncertainty"], model)
         self.law_name = law
         self.box = JointController(control_law_from_config(controller_section, nominal), nominal, config)
+        self.get_logger().info(f"{law} law, gains: {gain_sources(file_section, law, not self.lockstep)}")
         qos = stream_qos(self.lockstep)
         self.pub = CountedPublisher(self.create_publisher(JointState, "effort_command", stream_writer_qos(self.lockstep)))
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)

@@ -37,7 +37,7 @@ from ur5_smfc.nodes.conversions import joint_trajectory_message, pose_from_messa
 from ur5_smfc.nodes.diagnostics import (  # noqa: I001
     OK, WARN, CountedPublisher, Status, connection_status, diagnostic_array, final_report,
 )
-from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare_parameters, help_text, node_sections
+from ur5_smfc.nodes.parameters import node_options, declare_parameters, help_text, node_sections
 from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, REFERENCE_QOS
 from ur5_smfc.nodes.runtime import diagnostics_timer, run_node
 from ur5_smfc.nodes.settings import EKF_IK, SUMMARIES
@@ -50,7 +50,7 @@ class EkfIkNode(Node):
 
     def __init__(self) -> None:
         """Declare parameters, build the solver, subscribe."""
-        super().__init__("ekf_ik", **NODE_OPTIONS)
+        super().__init__("ekf_ik", **node_options())
         v = declare_parameters(self, EKF_IK)
         self.dt_s = check_period_s(v["dt_s"])
         diag_period = v["diagnostics_period_s"]

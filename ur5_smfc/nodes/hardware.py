@@ -38,7 +38,7 @@ from ur5_smfc.core.timing import DurationStats, check_period_s
 from ur5_smfc.nodes.conversions import marker_array_message, path_message, pose_message
 from ur5_smfc.nodes.diagnostics import (LEVELS, OK, CountedPublisher, Status, connection_status,  # noqa: I001
                                         diagnostic_array, final_report, report_events, timing_values)
-from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare_parameters, help_text, node_sections
+from ur5_smfc.nodes.parameters import node_options, declare_parameters, help_text, node_sections
 from ur5_smfc.nodes.qos import (DIAGNOSTICS_QOS, MARKER_QOS, ROBOT_DESCRIPTION_QOS,  # noqa: I001
                                 TCP_POSE_QOS, stream_qos, stream_writer_qos)
 from ur5_smfc.nodes.runtime import diagnostics_timer, run_node, wall_timer
@@ -53,7 +53,7 @@ class Ur5HardwareNode(Node):
 
     def __init__(self) -> None:
         """Declare parameters, build the arm, create publishers, subscriptions, services."""
-        super().__init__("ur5_hardware", **NODE_OPTIONS)
+        super().__init__("ur5_hardware", **node_options())
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._wake = threading.Event()  # the arm's next due time may have moved earlier (a service, the start)

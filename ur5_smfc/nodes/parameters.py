@@ -9,13 +9,18 @@ sections as mappings, unknown names refused, changes at run time refused.
 - **Experiment sections** (``robot.*``, ``plant.*``, ``controller.*``, ... as nested ROS
   parameters, :data:`~ur5_smfc.core.experiment.NODE_SECTIONS`): collected by
   :func:`node_sections` into mappings for the core's own parsers, which name a bad key.
-- A parameter that is neither is refused at start-up, naming the nearest known one; every
-  change at run time is refused with the reason (the nodes read their parameters once).
+- A parameter that is neither is refused at start-up, naming the nearest known one (an
+  unknown key of a section too: :func:`explain`); every change at run time is refused with
+  the reason (the nodes read their parameters once).
+- **The values** are the command line's as :mod:`ur5_smfc.nodes.command_line` reads it
+  (rcl drops a ``-p`` whose type differs from the file's): :func:`check_command_line` checks
+  the table's before rclpy starts, :func:`node_options` hands every value to the Node.
 """
 
 from __future__ import annotations
 
 import difflib
+import re
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -25,19 +30,90 @@ import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import InvalidParameterValueException, ParameterException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from ur5_smfc.core.errors import ConfigurationError
 from ur5_smfc.core.sections import NODE_SECTIONS
+from ur5_smfc.nodes.command_line import CommandLine
 from ur5_smfc.nodes.section_params import ik_option_docs, section_key_doc
 from ur5_smfc.nodes.settings import STACK_NAMES, Param, help_text
 
 __all__ = [
-    "NODE_OPTIONS", "Param", "declare_parameters", "descriptor", "help_text", "node_sections", "section", "unflatten",
+    "NODE_OPTIONS", "Param", "UnknownParameterError", "check_command_line", "declare_parameters", "descriptor",
+    "explain", "help_text", "node_options", "node_sections", "section", "unflatten", "use_command_line",
 ]
 
 #: Keyword arguments for the Node constructor of every node of the stack: the section keys
 #: of a parameter file are declared from the overrides (sections are open mappings).
 NODE_OPTIONS: dict[str, Any] = {"automatically_declare_parameters_from_overrides": True}
+
+#: The command line of this process's node (:func:`use_command_line`); None: rcl's values.
+_COMMAND_LINE: list[CommandLine] = []
+
+
+class UnknownParameterError(ConfigurationError):
+    """A parameter or section key the node does not know, with the nearest known one: one
+    line, ``<key>=<value> is not a parameter of <node>; did you mean <nearest>? (<listing>)``.
+
+    Attributes:
+        node: the node's name; ``nearest``: the nearest known name ("" when none is near);
+        ``listing``: where the known names are listed.
+    """
+
+    def __init__(self, key: str, value: object, node: str, nearest: str, listing: str, section: str = "") -> None:
+        super().__init__(key, value, f"a parameter of {node}")
+        self.node, self.nearest, self.listing = node, nearest, listing
+        hint = f"; did you mean {nearest}?" if nearest else ""
+        what = f"a key of {node}'s {section} section" if section else f"a parameter of {node}"
+        self.args = (f"{key}={value!r} is not {what}{hint} ({listing})",)
+
+
+def use_command_line(line: CommandLine) -> None:
+    """Make ``line`` the command line whose values the nodes of this process declare
+    (:func:`node_options`); ``run_node`` calls it before the node is made."""
+    _COMMAND_LINE[:] = [line]
+
+
+def node_options() -> dict[str, Any]:
+    """The Node keyword arguments of every node of the stack: its parameters declared from
+    the overrides, with the command line's values (:func:`use_command_line`) replacing rcl's."""
+    options = dict(NODE_OPTIONS)
+    if _COMMAND_LINE:
+        options["parameter_overrides"] = [Parameter(name, value=value)
+                                          for name, value in _COMMAND_LINE[0].parameters.items()]
+    return options
+
+
+def check_command_line(line: CommandLine, table: Sequence[Param]) -> None:
+    """Check the values of ``table``'s parameters that ``line`` gives, before rclpy starts
+    (rclpy itself reads ``use_sim_time`` and would log its own complaint first).
+
+    Raises:
+        ConfigurationError: the first bad value, naming its parameter.
+    """
+    for p in table:
+        if p.name in line.parameters:
+            p.check(line.parameters[p.name])
+
+
+_ACCEPTED = re.compile(r"(?:no such key[^;]*; accepted: |one of the keys )(.+)$")
+
+
+def explain(err: ConfigurationError, node_name: str) -> ConfigurationError:
+    """``err`` with the nearest key when a section's parser refused an unknown key (its
+    message lists the accepted ones): ``controller.lamda`` -> "did you mean
+    controller.lambda?"; other errors as they are."""
+    match = _ACCEPTED.search(err.allowed) if isinstance(err.allowed, str) else None
+    if match is None or isinstance(err, UnknownParameterError):
+        return err
+    accepted = [k.strip() for k in match.group(1).split(",") if k.strip()]
+    prefix, _, key = err.key.rpartition(".")
+    near = difflib.get_close_matches(key, accepted, n=1, cutoff=0.6)
+    listing = f"accepted: {', '.join(accepted)}"
+    if "for law" in err.allowed or "for kind" in err.allowed:
+        listing = err.allowed.split(";")[0].replace("no such key ", "") + "; " + listing
+    return UnknownParameterError(err.key, err.value, node_name, f"{prefix}.{near[0]}" if near else "", listing, prefix)
+
 
 #: Parameters rclpy itself declares or reads.
 _ROS_PARAMETERS = ("use_sim_time", "start_type_description_service")
@@ -88,7 +164,10 @@ def declare_parameters(node: Node, table: Sequence[Param], args: Sequence[str] |
         except (InvalidParameterValueException, ParameterException, TypeError) as exc:
             raise ConfigurationError(p.name, value, f"{p.allowed} ({exc})") from exc
         values[p.name] = value
-    _refuse_unknown(node, table, sections, _own_file_keys(node.get_name(), sys.argv if args is None else args))
+    own = _COMMAND_LINE[0].named if _COMMAND_LINE and args is None else None
+    if own is None:
+        own = _own_file_keys(node.get_name(), sys.argv if args is None else args)
+    _refuse_unknown(node, table, sections, own)
     _describe_the_others(node, table, sections, ik_option_docs() if "ik" in sections else {})
     node.add_on_set_parameters_callback(_refuse_changes)
     return values
@@ -157,13 +236,14 @@ def _refuse_unknown(node: Node, table: Sequence[Param], sections: Sequence[str],
         shared = name in STACK_NAMES or name.split(".")[0] in stack_sections
         if shared and name not in own:
             continue  # a shared entry meant for another node of the stack
-        candidates = sorted(known) + [f"{s}.*" for s in sections]
+        head, dot, rest = name.partition(".")
+        candidates = [n for n in sorted(known) if n not in _ROS_PARAMETERS or n == "use_sim_time"]
         near = difflib.get_close_matches(name, candidates, n=1, cutoff=0.6)
-        hint = f"; did you mean {near[0]}?" if near else ""
-        raise ConfigurationError(
-            name, node.get_parameter(name).value,
-            f"a parameter of {node.get_name()} (no such parameter{hint} `{node.get_name()} --help` lists them)",
-        )
+        if dot and not near:  # a misspelt section: the same key in the nearest section
+            section_near = difflib.get_close_matches(head, list(sections), n=1, cutoff=0.6)
+            near = [f"{section_near[0]}.{rest}"] if section_near else []
+        raise UnknownParameterError(name, node.get_parameter(name).value, node.get_name(), near[0] if near else "",
+                                    f"`{node.get_name()} --help` lists them")
 
 
 def _refuse_changes(parameters: list[Any]) -> SetParametersResult:

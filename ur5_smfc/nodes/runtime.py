@@ -7,14 +7,17 @@ rclpy 7.1's ``EventsExecutor.spin()`` busy-loops without running timers on this 
 once a slice. SIGINT and SIGTERM are caught by our own handler (rclpy is told not to
 install its own, which would shut the context down at once and drop pending work); the
 loop then ends, the node's ``on_shutdown`` runs, and the process exits with status 0.
-A configuration error found at start-up is logged naming the parameter and exits with
-status 2.
+A configuration error found at start-up is logged in one line naming the parameter and
+exits with status 2: an argument the program does not take, a missing or malformed
+parameter file, a bad value from a file or ``-p`` (the command line is read before rclpy,
+:func:`init_node_process`), an unknown name (with the nearest known one).
 """
 
 from __future__ import annotations
 
 import gc
 import signal
+import sys
 import time
 from collections.abc import Callable, Sequence
 from types import FrameType
@@ -24,6 +27,7 @@ import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -31,10 +35,14 @@ from rclpy.task import Future
 from rclpy.timer import Timer
 
 from ur5_smfc.core.errors import ConfigurationError
+from ur5_smfc.nodes.command_line import parse_command_line
 from ur5_smfc.nodes.executables import wants_help
+from ur5_smfc.nodes.parameters import check_command_line, explain, use_command_line
+from ur5_smfc.nodes.settings import TABLES
 
 __all__ = [
-    "EXIT_OK", "EXIT_CONFIGURATION", "EXIT_FAILURE", "StopFlag", "diagnostics_timer", "run_node", "wants_help", "wall_timer",
+    "EXIT_OK", "EXIT_CONFIGURATION", "EXIT_FAILURE", "StopFlag", "configuration_error", "diagnostics_timer",
+    "init_node_process", "run_node", "wants_help", "wall_timer",
 ]
 
 EXIT_OK = 0
@@ -95,6 +103,35 @@ class StopFlag:
         self.signal_name = signal.Signals(signum).name
 
 
+def configuration_error(name: str, err: ConfigurationError) -> int:
+    """Log ``err`` in one line (with the nearest known name of an unknown key) and return
+    :data:`EXIT_CONFIGURATION`."""
+    get_logger(name).error(f"invalid configuration: {explain(err, name)}")
+    return EXIT_CONFIGURATION
+
+
+def init_node_process(name: str, args: Sequence[str] | None) -> int | None:
+    """Read the command line of node executable ``name`` (``args`` without the program's
+    name; None: ``sys.argv``), check its table's values, and ``rclpy.init`` on it (rclpy's
+    signal handlers not installed). Returns None when the node may be made, else the exit
+    status after one line (:data:`EXIT_CONFIGURATION`)."""
+    argv = list(sys.argv[1:] if args is None else args)
+    try:
+        line = parse_command_line(name, argv)
+        if name in TABLES:
+            check_command_line(line, TABLES[name])
+    except ConfigurationError as err:
+        return configuration_error(name, err)
+    use_command_line(line)
+    try:
+        rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+    except (_rclpy.RCLError, _rclpy.UnknownROSArgsError) as exc:  # what the reading above let through
+        first = " ".join(str(exc).split(", at ")[0].split())
+        get_logger(name).error(f"invalid configuration: rcl refuses the command line: {first}")
+        return EXIT_CONFIGURATION
+    return None
+
+
 def run_node(
     factory: Callable[[], Node], name: str, args: Sequence[str] | None = None, help_text: str | None = None
 ) -> int:
@@ -107,7 +144,10 @@ def run_node(
         return EXIT_OK
     stop = StopFlag()
     stop.install()
-    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
+    refused = init_node_process(name, args)
+    if refused is not None:
+        stop.restore()
+        return refused
     node: Any = None
     executor: EventsExecutor | None = None
     status = EXIT_OK
@@ -130,8 +170,7 @@ def run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ConfigurationError as err:
-        get_logger(name).error(f"invalid configuration: {err}")
-        status = EXIT_CONFIGURATION
+        status = configuration_error(name, err)
     finally:
         if node is not None:
             try:

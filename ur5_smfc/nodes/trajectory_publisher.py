@@ -34,7 +34,7 @@ from ur5_smfc.nodes.conversions import marker_array_message, path_message, pose_
 from ur5_smfc.nodes.diagnostics import (  # noqa: I001
     OK, CountedPublisher, Status, connection_status, diagnostic_array, final_report,
 )
-from ur5_smfc.nodes.parameters import NODE_OPTIONS, declare_parameters, help_text, node_sections
+from ur5_smfc.nodes.parameters import node_options, declare_parameters, help_text, node_sections
 from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, LOCKSTEP_QOS, MARKER_QOS, REFERENCE_QOS, stream_qos
 from ur5_smfc.nodes.runtime import diagnostics_timer, run_node, wall_timer
 from ur5_smfc.nodes.settings import SUMMARIES, TRAJECTORY_PUBLISHER
@@ -50,7 +50,7 @@ class TrajectoryPublisherNode(Node):
 
     def __init__(self) -> None:
         """Declare parameters, build the trajectory, start following time."""
-        super().__init__("trajectory_publisher", **NODE_OPTIONS)
+        super().__init__("trajectory_publisher", **node_options())
         v = declare_parameters(self, TRAJECTORY_PUBLISHER)
         self.lockstep = v["use_sim_time"]
         self.dt_s = check_period_s(v["dt_s"])
