@@ -392,6 +392,40 @@ def test_realtime_in_a_protective_stop_states_go_out_every_stride_and_time_passe
     stopped = arm.tick(due)
     assert stopped.step == 51 and np.all(stopped.qd == 0.0) and arm.counts["overrun_periods"] == 0
     counts = arm.counts
-    assert counts["answered_in_time"] + counts["late_commands"] + counts["missing_commands"] == counts["steps"]
+    assert counts["answered_in_time"] + counts["late_commands"] + counts["missing_commands"] + counts[
+        "stopped_periods"] == counts["steps"]
+    assert counts["stopped_periods"] == 50 and counts["missing_commands"] == 0  # no command is due while stopped
     arm.reset(due + 1)
     assert arm.next_tick_ns == due + DT_NS  # every period again
+
+
+def test_realtime_periods_in_a_protective_stop_are_neither_late_nor_missing() -> None:
+    """Issue 31: a stopped arm's periods are counted as stopped, whether answered or not;
+    late and missing count again from the reset on."""
+    arm, state, t0 = start_realtime(stopped_publish_period_s=0.01)
+    arm.on_command(state.stamp_ns, hold(state.q, state.qd), t0)
+    arm.tick(t0 + DT_NS)
+    arm.stop(t0 + DT_NS + 1)
+    before = dict(arm.counts)
+    now = t0 + DT_NS
+    for _ in range(5):  # answered, late (after the due time) and not answered
+        now = arm.next_tick_ns
+        state = arm.tick(now)
+        arm.on_command(state.stamp_ns, hold(state.q, state.qd), now + 2 * DT_NS)
+    counts = arm.counts
+    for key in ("late_commands", "missing_commands", "answered_after_due_time", "answered_in_time"):
+        assert counts[key] == before[key], key
+    assert counts["stopped_periods"] == counts["steps"] - before["steps"] > 0
+    arm.reset(now + 3 * DT_NS)
+    arm.tick(arm.next_tick_ns)  # the period of the state answered last
+    arm.tick(arm.next_tick_ns)  # one without an answer
+    assert arm.counts["missing_commands"] == before["missing_commands"] + 1
+
+
+def test_lockstep_a_stopped_arm_s_unanswered_wait_is_no_missing_command() -> None:
+    arm = make_arm()
+    state = lockstep_steps(arm, arm.start(0), 3)
+    arm.stop(0)
+    state = arm.tick(arm.next_tick_ns)  # lockstep_wait_s without an answer, stopped
+    assert arm.counts["missing_commands"] == 0 and arm.counts["stopped_periods"] == 1 and not arm.catching_up
+    assert np.all(state.qd == 0.0)

@@ -590,3 +590,72 @@ def test_an_unknown_parameter_is_refused_at_start_up_naming_it(tmp_path: Path) -
             assert node.wait(timeout_s=DEADLINE_S) == 2
     log = node.stderr_path.read_text()
     assert "comand_timeout_s=0.1 is not a parameter of ur5_hardware; did you mean command_timeout_s?" in log, log
+
+
+# --------------------------------------------------------------------------------------------
+# the hardware's protective stop (issue 31): last in the module, its statuses are its own
+
+STOP_HOLD_BOUND_RAD = {"lockstep": 1e-3, "realtime": 5e-3}  # real time: how the machine schedules the loop
+
+
+def test_a_stop_aborts_the_goal_and_after_the_reset_the_arm_holds_where_it_stopped(stack: Stack) -> None:
+    """A goal, ``~/stop`` 0.7 s into it, a goal sent during the stop, ``~/reset``: the
+    controller reports the goal aborted and says holding (not tracking) while stopped; the
+    goal sent during the stop is refused; after the reset the arm holds where it stopped
+    (lockstep: within 1 mrad) past the old goal's end, until the next goal, which it follows."""
+    from std_srvs.srv import Trigger
+
+    client = stack.client
+    path = stack.follow("quintic", three_points("quintic", Q0, 1.0))
+    before = client.controller_status()[-1][3]
+
+    def call(service: str) -> str:
+        trigger = client.node.create_client(Trigger, f"/ur5_hardware/{service}")
+        client.spin_until(lambda: trigger.service_is_ready(), f"{service} service")
+        future = trigger.call_async(Trigger.Request())
+        client.spin_until(future.done, f"{service} answer")
+        assert future.result().success
+        return future.result().message
+
+    stack.wait_for_stamp(path.stamp_ns + 700_000_000)
+    call("stop")
+    hw = lambda: client.status.get("ur5_hardware: state", [])  # noqa: E731
+    client.spin_until(lambda: hw() and hw()[-1][3]["protective_stop"] == "true", "the hardware's stop")
+    stop_ns = int(hw()[-1][3]["protective_stop_stamp_ns"])
+    client.spin_until(lambda: int(client.controller_status()[-1][3]["goals_aborted"]) > int(before["goals_aborted"]),
+                      "the controller's report of the aborted goal")
+    stopped = client.controller_status()[-1]
+    assert stopped[1] == 1 and stopped[2] == "holding: the arm is in a protective stop: holding where it stopped"
+    assert stopped[3]["arm_stop"] == "stop requested on ~/stop"
+    assert stopped[3]["last_goal_end"].startswith("aborted by the protective stop (stop requested on ~/stop) at ")
+    # a goal during the stop: refused (it would have played out after the reset)
+    client.send(0, (Knot(1.0, Q0 + 0.2),))
+    client.spin_until(lambda: int(client.controller_status()[-1][3]["rejected_goals"]) > int(before["rejected_goals"]),
+                      "the refusal of the goal sent during the stop")
+    assert "the arm is in a protective stop (stop requested on ~/stop)" in client.controller_status()[-1][3]["last_issue"]
+    stack.wait_for_stamp(stop_ns + 300_000_000)
+    assert call("reset").startswith("reset from protective stop (stop requested on ~/stop)")
+    client.spin_until(lambda: client.controller_status()[-1][3]["arm_stop"] == "", "the controller seeing the reset")
+    reset_ns = client.latest_stamp()
+    stack.wait_for_stamp(max(path.end_ns, reset_ns) + 1_500_000_000)  # past the old goal's end, and the refused one's
+    after = client.controller_status()[-1]
+    assert after[2] == "holding: after a protective stop: holding where the arm stopped until a new goal", after[:3]
+    stamps, q = client.states_between(stop_ns, client.latest_stamp())
+    q_stop = q[0]
+    deviation = np.max(np.abs(q - q_stop), axis=1)
+    after_reset = stamps > reset_ns
+    print(f"{stack.mode}: stop at {stop_ns * 1e-9:.3f} s, {path.end_ns * 1e-9 - stop_ns * 1e-9:.3f} s before the goal's "
+          f"end; held within {deviation.max() * 1e3:.4f} mrad of the stop position over {len(stamps)} states "
+          f"({after_reset.sum()} after the reset, {deviation[after_reset].max() * 1e3:.4f} mrad)")
+    assert after_reset.sum() > 500 * (0.9 if stack.mode == "lockstep" else 0.2)
+    assert deviation.max() < STOP_HOLD_BOUND_RAD[stack.mode]
+    assert int(after[3]["goals_aborted"]) == int(before["goals_aborted"]) + 1
+    log = stack.controller.stderr_path.read_text()
+    assert "goal aborted: aborted by the protective stop (stop requested on ~/stop)" in log
+    # the next goal is followed from where the arm stopped
+    stack.held = Knot(0.0, q_stop)
+    nxt = stack.follow("quintic", tuple(Knot(p.t, p.q, p.qd, p.qdd) for p in three_points("quintic", q_stop, -1.0)))
+    stack.wait_for_stamp(nxt.end_ns + 200_000_000)
+    error, n = stack.tracking_error(nxt, nxt.stamp_ns, nxt.end_ns)
+    print(f"{stack.mode}: the next goal followed within {error * 1e3:.3f} mrad ({n} states)")
+    assert error < FOLLOWED[stack.mode]

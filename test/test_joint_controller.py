@@ -220,3 +220,53 @@ def test_non_finite_states_are_rejected_and_never_answered(bad: np.ndarray) -> N
     assert box.take_events()[0].text == "joint state rejected: non-finite values"
     box.reject_input("goal", "positions of points [0] are not finite")
     assert box.counts["rejected_goals"] == 1
+
+
+# -- the hardware's protective stop (issue 31) ---------------------------------------------------------
+def _tracked_reference(box: JointController, stamp_ns: int, q: np.ndarray) -> JointReference:
+    """Answer the state at ``stamp_ns`` (at rest at ``q``) and return the reference the law tracked."""
+    box.record_answers(10) if box.answers is None else None
+    assert box.on_state(stamp_ns, q, np.zeros(6), 0) is not None
+    return box.answers[-1].reference
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_a_protective_stop_aborts_the_goal_and_the_arm_holds_where_it_stopped_until_a_new_goal(mode: str) -> None:
+    box = controller(mode)
+    box.record_answers(100)
+    far = Q + 0.5
+    goal = goal_from_points(0, [0, 1000 * MS], np.stack([Q, far]), limits=LIMITS)
+    box.on_goal(goal, 0)
+    stopped_at = Q + 0.01  # where the arm is when the stop comes, 100 ms into the goal
+    assert box.on_state(100 * MS, stopped_at, np.zeros(6), 100 * MS) is not None
+    assert box.on_arm_status(True, "stop requested on ~/stop", 100 * MS) == []
+    assert box.counts["goals_aborted"] == 1 and "aborted by the protective stop (stop requested on ~/stop)" in \
+        box.last_goal_end
+    assert any(e.level == "warn" and e.text.startswith("goal aborted: ") for e in box.take_events())
+    assert box.hold_reason == "the arm is in a protective stop: holding where it stopped"
+    # while stopped: goals refused, every state held where the arm stopped (braked, it stays there)
+    assert box.on_goal(goal_from_points(0, [0, 10 * MS], np.stack([Q, far]), limits=LIMITS), 150 * MS) == []
+    assert box.counts["rejected_goals"] == 1 and "protective stop" in box.last_issue
+    for k in range(101, 110):
+        ref = _tracked_reference(box, k * MS, stopped_at)
+        assert np.array_equal(ref.q, stopped_at) and not np.any(ref.qd) and not np.any(ref.qdd)
+    assert box.on_arm_status(True, "stop requested on ~/stop", 120 * MS) == []  # nothing new: nothing
+    assert box.on_arm_status(False, "running", 200 * MS) == []
+    assert box.hold_reason == "after a protective stop: holding where the arm stopped until a new goal"
+    # after the reset: still held there, long after the old goal's end (1 s)
+    for k in (1500, 2500):
+        ref = _tracked_reference(box, k * MS, stopped_at)
+        assert np.array_equal(ref.q, stopped_at)
+    assert box.hold_reason.startswith("after a protective stop")
+    box.on_goal(goal_from_points(0, [0, 100 * MS], np.stack([stopped_at, Q]), limits=LIMITS), 2500 * MS)
+    ref = _tracked_reference(box, 2600 * MS, stopped_at)
+    assert np.array_equal(ref.q, Q) and box.hold_reason == ""  # its last point, tracked
+    assert box.counts["goals_aborted"] == 1
+
+
+def test_a_stop_after_the_goal_ended_aborts_nothing() -> None:
+    box = controller("realtime")
+    box.on_goal(goal_from_points(0, [0, 10 * MS], np.stack([Q, Q + 0.1]), limits=LIMITS), 0)
+    box.on_state(20 * MS, Q + 0.1, np.zeros(6), 20 * MS)
+    box.on_arm_status(True, "protective stop: joint speed limit exceeded", 21 * MS)
+    assert box.counts["goals_aborted"] == 0 and box.last_goal_end == "" and box.arm_stop

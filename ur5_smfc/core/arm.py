@@ -48,7 +48,7 @@ COUNT_NAMES: tuple[str, ...] = (
     "steps", "published_states", "commands", "rejected_commands", "stale_commands", "future_commands",
     "duplicate_commands", "answered_in_time", "answered_after_due_time", "late_commands", "missing_commands",
     "held_steps", "braked_steps", "saturated_steps", "position_limit_hits", "position_limit_events",
-    "protective_stops", "overrun_periods",
+    "protective_stops", "overrun_periods", "stopped_periods",
 )
 
 
@@ -392,6 +392,13 @@ class SimulatedArm:
                 self._event("info", "an answer to the current state arrived: lockstep resumes")
             self._integrate(tau, True)
             return self._after_step(now_ns)
+        if self.protective_stop:  # braked: no command is due while stopped, none is in time or late
+            p.pending = None
+            p.last_applied_stamp_ns = stamp
+            self._integrate(tau, True)
+            p.advanced = True
+            self.counts["stopped_periods"] += 1
+            return None
         if now_ns >= self.t0_ns + (p.published_k + 1) * self._dt_ns:
             # The next tick is due but has not run (late by less than a period, as a
             # baseline sleep loop's wake-up may be without counting as missed): the answer
@@ -453,7 +460,7 @@ class SimulatedArm:
     def _lockstep_tick(self, now_ns: int) -> PublishedState | None:
         p = self._p
         if p.catchup_origin is None:
-            self.counts["missing_commands"] += 1
+            self.counts["stopped_periods" if self.protective_stop else "missing_commands"] += 1
             self._integrate(None, True)
             out = self._after_step(now_ns)
             if self.running and not self.brakes_on:
@@ -521,11 +528,12 @@ class SimulatedArm:
 
     def _braked_periods(self, n: int) -> None:
         """``n`` periods in a protective stop at once, each as :meth:`_integrate` counts a
-        period without a command with the brakes on (nothing moves): missing, held, braked."""
+        period without a command with the brakes on (nothing moves): held, braked, and
+        stopped (not missing: no command is due while the arm is stopped)."""
         if n <= 0:
             return
         counts = self.counts
-        for key in ("missing_commands", "held_steps", "braked_steps", "steps"):
+        for key in ("stopped_periods", "held_steps", "braked_steps", "steps"):
             counts[key] += n
         self.periods_without_command += n
         self.k += n

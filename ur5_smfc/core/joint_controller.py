@@ -11,6 +11,13 @@ caller's clock, then the last point (or the measured position) is held by the la
 time: each state is answered at once, but one ahead of its instant waits for it, and one
 older than ``max_state_age_s`` gets the safe hold tau = G_n(q) - d qd.
 
+The hardware's protective stop (:meth:`JointController.on_arm_status`, as its status
+reports it) aborts the goal in progress, as joint_trajectory_controller drops its goal when
+the hardware stops: the arm is held where it stopped, goals are refused while it is stopped,
+and after the reset it stays held there until a new goal arrives (a goal from before is
+never played out). One rule for every source of goals: the ``joint_reference`` topic and the
+FollowJointTrajectory action.
+
 See ``docs/controller.md`` (each rule and its reason).
 """
 
@@ -31,13 +38,18 @@ from ur5_smfc.core.joint_reference import JointReference, LookupKind, ReferenceB
 from ur5_smfc.core.robot import N_JOINTS
 from ur5_smfc.core.timing import check_period_s
 
-__all__ = ["ControllerConfig", "Command", "Answer", "JointController", "CONTROLLER_COUNT_NAMES"]
+__all__ = ["ControllerConfig", "Command", "Answer", "JointController", "CONTROLLER_COUNT_NAMES", "STOPPED_HOLD",
+           "AFTER_STOP_HOLD"]
 
 #: The counters of :attr:`JointController.counts`.
 CONTROLLER_COUNT_NAMES: tuple[str, ...] = (
     "states", "commands", "goals", "rejected_inputs", "rejected_goals", "waited_for_reference",
-    "reference_timeouts", "holds", "safe_holds", "interpolated",
+    "reference_timeouts", "holds", "safe_holds", "interpolated", "goals_aborted",
 )
+
+#: Why the law holds while the hardware is in a protective stop, and after its reset.
+STOPPED_HOLD = "the arm is in a protective stop: holding where it stopped"
+AFTER_STOP_HOLD = "after a protective stop: holding where the arm stopped until a new goal"
 
 
 @dataclass(frozen=True)
@@ -121,6 +133,9 @@ class JointController:
         self._last_state: tuple[np.ndarray, np.ndarray] | None = None
         self.answers: deque[Answer] | None = None  # see record_answers
         self.answers_dropped = 0
+        self.arm_stop = ""  # the hardware's protective stop reason while it lasts (on_arm_status)
+        self.last_goal_end = ""  # how the last goal that did not run to its end ended (an abort and its reason)
+        self._stop_hold = ""  # the hold reason a protective stop imposes (STOPPED_HOLD, AFTER_STOP_HOLD or "")
 
     def record_answers(self, maxlen: int) -> None:
         """Keep the newest ``maxlen`` answers in :attr:`answers` (for a goal's tolerances and
@@ -171,7 +186,11 @@ class JointController:
         point (an action's goal, as joint_trajectory_controller holds it), instead of
         waiting in lockstep for the next goal of a stream."""
         self.update()
+        if self.arm_stop:
+            self.reject_input("goal", f"the arm is in a protective stop ({self.arm_stop}): send it after ~/reset")
+            return []
         self.counts["goals"] += 1
+        self._stop_hold = ""
         present = self._waiting[0].stamp_ns if self._waiting else self.now_ns
         if goal.start_ns == 0 and present:
             goal = TrajectoryGoal(
@@ -194,6 +213,36 @@ class JointController:
         held = goal_from_points(start, [0], np.array(self._last_state[0], dtype=float)[None, :])
         self.buffer.add(held, self._reference_at(start))
         return self._release(now_ns, timed_out=True)
+
+    def on_arm_status(self, stopped: bool, reason: str, now_ns: int) -> list[Command]:
+        """The hardware's protective stop as its status reports it (``stopped``, its
+        ``reason``), received at ``now_ns``; returns the commands of states that waited.
+
+        Entering a stop aborts the goal in progress (counted in ``goals_aborted``, said by an
+        event and :attr:`last_goal_end`) and holds the arm where it is (:meth:`hold`); goals
+        are refused until the reset. Leaving it holds the arm where it stopped (the newest
+        state, braked since) until a new goal. A report that changes nothing does nothing."""
+        if stopped == bool(self.arm_stop):
+            return []
+        self.update()
+        if stopped:
+            self.arm_stop = reason or "protective stop"
+            end, now = self.buffer.newest_end_ns, self.now_ns
+            if end is not None and now is not None and end > now and self._stop_hold == "":
+                self.counts["goals_aborted"] += 1
+                self.last_goal_end = f"aborted by the protective stop ({self.arm_stop}) at {now * 1e-9:.3f} s"
+                self.events.append(Event(now, "warn", f"goal aborted: {self.last_goal_end}, {(end - now) * 1e-9:.3f} s "
+                                                      "before its end; the arm is held where it stopped"))
+            self._stop_hold = STOPPED_HOLD
+        else:
+            self.events.append(Event(self.now_ns or 0, "info", f"the protective stop ({self.arm_stop}) was reset: "
+                                                               "holding where the arm stopped until a new goal"))
+            self.arm_stop = ""
+            self._stop_hold = AFTER_STOP_HOLD
+        commands = self.hold(now_ns)
+        if self._last_state is not None and self.hold_reason != self._stop_hold:
+            self._hold_changed(self._stop_hold)
+        return commands
 
     def reject_input(self, what: str, reason: str) -> None:
         """Count an unusable input (``what``: "joint state" or "goal"; never used) and report
@@ -270,7 +319,7 @@ class JointController:
             return None
         elif kind is LookupKind.ENDED:
             ref = found.reference
-            reason = "goal ended: holding its last point"
+            reason = self._stop_hold or "goal ended: holding its last point"
         else:
             if self._hold_q is None:
                 self._hold_q = np.array(q, dtype=float)

@@ -177,6 +177,7 @@ class SmfcControllerNode(Node):
             level, message = OK, "tracking"
         values = {"law": self.law_name, "holding": holding, "hold_reason": box.hold_reason, **box.counts,
                   **self.actions.counts, "action_goal_active": self.actions.active is not None,
+                  "arm_stop": box.arm_stop, "last_goal_end": box.last_goal_end,
                   "last_issue": box.last_issue, "pending_states": box.waiting, "goals_held": len(box.buffer),
                   "goal_start_ns": _or_minus_one(box.buffer.newest_start_ns),
                   "goal_end_ns": _or_minus_one(box.buffer.newest_end_ns),

@@ -24,7 +24,10 @@ state, feedback and controller states at their rates in the arm's time (stamps).
 - An abort (tolerances, protective stop) holds the arm where it is; a success holds the last
   point.
 - A protective stop (``ur5_hardware: state`` on /diagnostics with ``protective_stop``) aborts
-  the goal in progress with the stop's reason, and a goal accepted during one.
+  the goal in progress with the stop's reason, and a goal accepted during one. The rule is the
+  controller box's (:meth:`~ur5_smfc.core.joint_controller.JointController.on_arm_status`),
+  for the topic's goals as for the action's: the arm is held where it stopped, through the
+  reset, until a new goal.
 """
 
 from __future__ import annotations
@@ -121,8 +124,6 @@ class TrajectoryActions:
         self._next_state_ns = 0
         self.active: _Goal | None = None
         self._goals: dict[bytes, _Goal] = {}
-        self.arm_stop = ""  # the hardware's protective stop reason, "" when it runs
-        self._stop_stamp_ns = -1
         self.counts = {"action_goals": 0, "action_refused": 0, "action_succeeded": 0, "action_aborted": 0,
                        "action_canceled": 0}
         box.record_answers(ANSWERS_KEPT)
@@ -176,6 +177,13 @@ class TrajectoryActions:
             return
         if warning:
             self.node.get_logger().warning(warning)
+        if self.box.arm_stop:  # refused by the box: aborted at once with the stop's reason
+            outcome = GoalMonitor(0, 1, tolerances).protective_stop(self.box.arm_stop)
+            self.box.reject_input("goal", outcome.error_string)
+            self.node.get_logger().warning(f"action goal aborted ({outcome.error_code.name}): {outcome.error_string}")
+            entry.done.set_result(outcome)
+            handle.execute()
+            return
         self._end_active(Outcome("aborted", ErrorCode.INVALID_GOAL, PREEMPTED_TEXT), hold=False)
         commands = self.box.on_goal(goal, self._now_ns(), hold_at_end=True)
         start, end = self.box.buffer.newest_start_ns, self.box.buffer.newest_end_ns
@@ -187,8 +195,6 @@ class TrajectoryActions:
                                     f"{start * 1e-9:.3f} s")
         if commands:
             self._publish_commands(commands)
-        if self.arm_stop:
-            self._end_active(entry.monitor.protective_stop(self.arm_stop), hold=True)
         handle.execute()
 
     async def _execute(self, handle: ServerGoalHandle) -> FollowJointTrajectory.Result:
@@ -278,23 +284,33 @@ class TrajectoryActions:
         self.pub_state.publish(msg)
 
     # -- the arm --------------------------------------------------------------------------------
+    @property
+    def arm_stop(self) -> str:
+        """The hardware's protective stop reason ("" while it runs), as the box knows it."""
+        return self.box.arm_stop
+
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """The hardware's state: a protective stop begins or is reset
+        (:meth:`~ur5_smfc.core.joint_controller.JointController.on_arm_status` holds the
+        arm; the action's goal in progress is aborted with the stop's reason)."""
         for status in msg.status:
             if status.name != HARDWARE_STATUS:
                 continue
             values = {kv.key: kv.value for kv in status.values}
-            if values.get("protective_stop") != "true":
-                self.arm_stop = ""
+            stopped = values.get("protective_stop") == "true"
+            if stopped == bool(self.box.arm_stop):
                 continue
-            stamp = int(values.get("protective_stop_stamp_ns", "-1"))
-            self.arm_stop = status.message or "protective stop"
-            if stamp != self._stop_stamp_ns:
-                self._stop_stamp_ns = stamp
-                self.node.get_logger().warning(f"the hardware reports a protective stop: {self.arm_stop}")
-                self.process()
-                entry = self.active
-                if entry is not None and entry.monitor is not None:
-                    self._end_active(entry.monitor.protective_stop(self.arm_stop), hold=True)
+            reason = status.message or "protective stop"
+            if stopped:
+                self.node.get_logger().warning(f"the hardware reports a protective stop: {reason}")
+                self.process()  # the states answered so far belong to the goal
+            else:
+                self.node.get_logger().info("the hardware's protective stop was reset: holding until a new goal")
+            commands = self.box.on_arm_status(stopped, reason, self._now_ns())
+            entry = self.active
+            if stopped and entry is not None and entry.monitor is not None:
+                self._end_active(entry.monitor.protective_stop(reason), hold=False)
+            self._publish_commands(commands)  # and the box's events, reported at once
 
     def destroy(self) -> None:
         """End the goal in progress (aborted: the controller stops) and the servers."""
