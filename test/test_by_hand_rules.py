@@ -124,3 +124,46 @@ def test_a_goal_takes_over_from_the_held_position_not_the_drifted_measurement() 
     assert found.kind is LookupKind.INTERPOLATED
     np.testing.assert_allclose(found.reference.q, 0.5 * (q0 + p), rtol=0, atol=1e-15)
     assert box.buffer.newest_start_ns == MS and box.buffer.newest_end_ns == 101 * MS
+
+
+def test_a_partial_goal_fills_the_joints_it_does_not_name_at_rest() -> None:
+    """allow_partial_joints_goal: the named joints in any order, the others at ``held`` of the
+    goal's stamp with zero velocity and acceleration, at every point; off, refused."""
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from ur5_smfc.nodes.conversions import goal_from_message
+
+    msg = JointTrajectory(joint_names=["wrist_2_joint", "shoulder_pan_joint"])
+    msg.header.stamp.sec = 3
+    msg.points = [JointTrajectoryPoint(positions=[0.5, 0.1], velocities=[0.2, 0.3], time_from_start=Duration(sec=1)),
+                  JointTrajectoryPoint(positions=[0.6, 0.2], velocities=[0.0, 0.0], time_from_start=Duration(sec=2))]
+    asked: list[int] = []
+    held = np.array([9.0, -1.0, 1.1, -1.2, 9.0, 0.3])
+    goal = goal_from_message(msg, held=lambda stamp: asked.append(stamp) or held)
+    assert asked == [3_000_000_000]
+    np.testing.assert_array_equal(goal.q, [[0.1, -1.0, 1.1, -1.2, 0.5, 0.3], [0.2, -1.0, 1.1, -1.2, 0.6, 0.3]])
+    np.testing.assert_array_equal(goal.qd, [[0.3, 0, 0, 0, 0.2, 0], [0, 0, 0, 0, 0, 0]])
+    with pytest.raises(InvalidGoalError, match="must name each of the 6 joints once"):
+        goal_from_message(msg)
+    msg.points[0].positions = [0.5]
+    with pytest.raises(InvalidGoalError, match="point 0: positions has 1 values for 2 joints"):
+        goal_from_message(msg, held=lambda stamp: held)
+
+
+def test_a_partial_goal_holds_the_current_reference() -> None:
+    """held_position: the reference at the goal's stamp (0: now), else the measured position."""
+    from ur5_smfc.core.control import SmfcLaw
+    from ur5_smfc.core.joint_controller import ControllerConfig, JointController
+    from ur5_smfc.core.joint_reference import goal_from_points
+    from ur5_smfc.core.model import NominalModel, Ur5Model
+    from ur5_smfc.core.robot import robot_parameters
+
+    model = Ur5Model(robot_parameters("paper"))
+    nominal = NominalModel(model, seed=0)
+    box = JointController(SmfcLaw(nominal), nominal, ControllerConfig(mode="realtime"))
+    q = np.array([0.2, -1.3, 0.6, -1.4, 0.4, 0.1])
+    box.on_state(1_000_000, q + 0.001, np.zeros(6), 1_000_000)
+    np.testing.assert_array_equal(box.held_position(0), q + 0.001)  # no goal: the measured position
+    box.on_goal(goal_from_points(0, [0, 1_000_000_000], np.stack([q, q + 0.2])), 1_000_000)
+    np.testing.assert_allclose(box.held_position(501_000_000), q + 0.1)  # halfway along the goal

@@ -228,3 +228,14 @@ def test_hold_holds_the_newest_measured_position() -> None:
     earlier = box.buffer.lookup(MS).reference  # the goal still serves the stamps before
     assert earlier is not None and not np.array_equal(earlier.q, q_now)
     assert box.on_state(2 * MS, q_now.copy(), ZERO.copy(), 0) is not None  # answered at once
+
+
+def test_partial_names_pass_only_when_allowed() -> None:
+    """JTC's allow_partial_joints_goal: some of the joints, each once; never unknown or repeated ones."""
+    check_joint_names(JOINT_NAMES[2:4], allow_partial=True)
+    with pytest.raises(RefusedGoalError, match=r"missing \['wrist_3_joint'\]"):
+        check_joint_names(JOINT_NAMES[:5])  # off by default
+    for names, text in (((), "joint_names is empty"), ((JOINT_NAMES[0], JOINT_NAMES[0]), "must name each"),
+                        (("gripper_joint",), "unknown")):
+        with pytest.raises(RefusedGoalError, match=text):
+            check_joint_names(names, allow_partial=True)

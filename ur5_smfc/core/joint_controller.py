@@ -244,6 +244,15 @@ class JointController:
             self._hold_changed(self._stop_hold)
         return commands
 
+    def held_position(self, stamp_ns: int) -> np.ndarray:
+        """Where the reference is at ``stamp_ns`` (0: now, as :meth:`on_goal` starts a goal
+        stamped 0) [rad]: what the joints a partial goal does not name hold
+        (joint_trajectory_controller's ``allow_partial_joints_goal``: the current reference,
+        else the measured position)."""
+        present = self._waiting[0].stamp_ns if self._waiting else self.now_ns
+        start = present if stamp_ns == 0 and present else stamp_ns
+        return np.array(self._reference_at(start).q, dtype=float)
+
     def reject_input(self, what: str, reason: str) -> None:
         """Count an unusable input (``what``: "joint state" or "goal"; never used) and report
         a new kind of it."""

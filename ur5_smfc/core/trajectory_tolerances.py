@@ -83,11 +83,13 @@ class RefusedGoalError(InvalidGoalError):
         super().__init__(reason)
 
 
-def check_joint_names(names: Sequence[str], expected: Sequence[str] = JOINT_NAMES) -> None:
-    """Names in any order, each of ``expected`` once (JTC without partial goals).
+def check_joint_names(names: Sequence[str], expected: Sequence[str] = JOINT_NAMES, allow_partial: bool = False) -> None:
+    """Names in any order, each of ``expected`` once (JTC without partial goals); with
+    ``allow_partial`` (JTC's ``allow_partial_joints_goal``) some of them, each once.
 
     Raises:
-        RefusedGoalError: INVALID_JOINTS: no names, unknown, missing or repeated ones.
+        RefusedGoalError: INVALID_JOINTS: no names, unknown, missing (unless allowed) or
+            repeated ones.
     """
     names = list(names)
     if not names:
@@ -97,6 +99,8 @@ def check_joint_names(names: Sequence[str], expected: Sequence[str] = JOINT_NAME
     if unknown:
         raise RefusedGoalError(ErrorCode.INVALID_JOINTS, f"unknown joint names {unknown}: the arm has "
                                                          f"{list(expected)}")
+    if allow_partial and len(names) == len(set(names)):
+        return
     if len(names) != len(set(names)) or len(names) != len(expected):
         missing = [n for n in expected if n not in names]
         raise RefusedGoalError(ErrorCode.INVALID_JOINTS, f"joint names {names} must name each of the "

@@ -71,6 +71,7 @@ class SmfcControllerNode(Node):
         self.limits = model.params.limits
         nominal = nominal_model_from_config(sections["uncertainty"], model)
         self.law_name = law
+        self.allow_partial = v["allow_partial_joints_goal"]  # JTC's allow_partial_joints_goal
         self.box = JointController(control_law_from_config(controller_section, nominal), nominal, config)
         self.get_logger().info(f"{law} law, gains: {gain_sources(file_section, law, not self.lockstep)}")
         qos = stream_qos(self.lockstep)
@@ -124,7 +125,7 @@ class SmfcControllerNode(Node):
 
     def _on_goal(self, msg: JointTrajectory) -> None:
         try:
-            goal = goal_from_message(msg, self.limits)
+            goal = goal_from_message(msg, self.limits, held=self.box.held_position if self.allow_partial else None)
         except InvalidGoalError as err:
             self._rejected("goal", str(err))
             return

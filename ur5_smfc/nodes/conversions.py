@@ -8,7 +8,7 @@ in-process simulation applies the same round trip (see ``core.simulation``).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -241,28 +241,40 @@ def joint_reference_from_message(
 
 
 def goal_from_message(
-    msg: JointTrajectory, limits: JointLimits | None = None, names: Sequence[str] = JOINT_NAMES
+    msg: JointTrajectory, limits: JointLimits | None = None, names: Sequence[str] = JOINT_NAMES,
+    held: Callable[[int], np.ndarray] | None = None,
 ) -> TrajectoryGoal:
     """The :class:`~ur5_smfc.core.joint_reference.TrajectoryGoal` of a JointTrajectory:
     joints matched by name in any order, start = header.stamp (0: now), points at
     start + time_from_start.
 
+    ``held`` (joint_trajectory_controller's ``allow_partial_joints_goal``): a goal may name
+    some of the joints, each once; the others hold ``held(stamp)`` [rad] (the controller's
+    reference at the goal's start, :meth:`~ur5_smfc.core.joint_controller.JointController.held_position`)
+    at rest, at every point. None: every joint must be named.
+
     Raises:
         InvalidGoalError: no names (joint_trajectory_controller refuses them too), unknown,
-            missing or duplicate names, wrong lengths, times not increasing, NaN, positions
-            beyond ``limits``.
+            missing (without ``held``) or duplicate names, wrong lengths, times not
+            increasing, NaN, positions beyond ``limits``.
     """
-    if len(msg.joint_names) == 0:
+    given = list(msg.joint_names)
+    if len(given) == 0:
         raise InvalidGoalError(f"joint_names is empty: name each of the {len(names)} joints")
-    if list(msg.joint_names) != list(names):
-        unknown = sorted(set(msg.joint_names) - set(names))
+    fill: np.ndarray | None = None
+    if given != list(names):
+        unknown = sorted(set(given) - set(names))
         if unknown:
             raise InvalidGoalError(f"unknown joint names {unknown}")
-        if len(msg.joint_names) != len(set(msg.joint_names)) or len(msg.joint_names) != len(names):
-            raise InvalidGoalError(f"joint names {list(msg.joint_names)} must name each of the {len(names)} joints once")
-        order = [list(msg.joint_names).index(n) for n in names]
+        if len(given) != len(set(given)) or (len(given) != len(names) and held is None):
+            raise InvalidGoalError(f"joint names {given} must name each of the {len(names)} joints once")
+        order: list[int] | None = [given.index(n) if n in given else -1 for n in names]
+        if len(given) != len(names):
+            assert held is not None
+            fill = np.asarray(held(stamp_to_ns(msg.header.stamp)), dtype=float)
     else:
         order = None
+    width = len(given)
     rows: tuple[list, list, list] = ([], [], [])
     offsets = []
     for i, point in enumerate(msg.points):
@@ -270,9 +282,13 @@ def goal_from_message(
             data = getattr(point, field)
             if len(data) == 0:
                 continue
-            if len(data) != len(names):
-                raise InvalidGoalError(f"point {i}: {field} has {len(data)} values for {len(names)} joints")
-            values.append([data[j] for j in order] if order is not None else data)
+            if len(data) != width:
+                raise InvalidGoalError(f"point {i}: {field} has {len(data)} values for {width} joints")
+            if order is None:
+                values.append(data)
+            else:
+                other = fill if field == "positions" and fill is not None else np.zeros(len(names))
+                values.append([data[j] if j >= 0 else float(other[k]) for k, j in enumerate(order)])
         offsets.append(int(point.time_from_start.sec) * NS_PER_S + int(point.time_from_start.nanosec))
     n = len(offsets)
     for field, values in zip(("positions", "velocities", "accelerations"), rows):

@@ -117,6 +117,8 @@ CONTROLLER = (
           "must be met (JTC's constraints.goal_time; 0: no limit) [s]", 0.0, 3600.0),
     Param("allow_nonzero_velocity_at_trajectory_end", False, "accept action goals whose last point moves (JTC's "
           "parameter of that name)"),
+    Param("allow_partial_joints_goal", False, "accept goals (joint_reference and the action) naming some of the "
+          "joints; the others hold their current reference at rest (JTC's parameter of that name)"),
 )
 
 #: ekf_ik (sections robot.*, ik.*).

@@ -119,6 +119,7 @@ class TrajectoryActions:
             settings["path_tolerance_rad"], settings["goal_tolerance_rad"],
             settings["stopped_velocity_tolerance_rad_s"], settings["goal_time_tolerance_s"])
         self.allow_moving_end = bool(settings["allow_nonzero_velocity_at_trajectory_end"])
+        self.allow_partial = bool(settings["allow_partial_joints_goal"])
         self._feedback_ns = int(round(NS_PER_S / settings["action_monitor_rate_hz"]))
         self._state_ns = int(round(NS_PER_S / settings["state_publish_rate_hz"]))
         self._next_state_ns = 0
@@ -146,12 +147,13 @@ class TrajectoryActions:
 
     def _prepare(self, request: FollowJointTrajectory.Goal) -> tuple[Any, SegmentTolerances, str]:
         trajectory = request.trajectory
-        check_joint_names(trajectory.joint_names)
+        check_joint_names(trajectory.joint_names, allow_partial=self.allow_partial)
         check_no_multi_dof(request.multi_dof_trajectory.joint_names)
         if len(trajectory.points) == 0:
             raise RefusedGoalError(ErrorCode.INVALID_GOAL, "the trajectory holds no point")
         try:
-            goal = goal_from_message(trajectory, self.limits)
+            goal = goal_from_message(trajectory, self.limits,
+                                     held=self.box.held_position if self.allow_partial else None)
         except RefusedGoalError:
             raise
         except InvalidGoalError as err:
