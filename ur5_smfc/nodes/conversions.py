@@ -9,6 +9,7 @@ in-process simulation applies the same round trip (see ``core.simulation``).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -29,6 +30,7 @@ __all__ = [
     "NS_PER_S",
     "stamp_to_ns",
     "ns_to_stamp",
+    "tf_message",
     "joint_state_message",
     "joint_state_arrays",
     "effort_command_message",
@@ -144,6 +146,26 @@ def pose_message(stamp_ns: int, pose: np.ndarray, frame_id: str = "base") -> Pos
     o = msg.pose.orientation
     o.w, o.x, o.y, o.z = w, x, y, z
     return msg
+
+
+def tf_message(stamp_ns: int, frames: Sequence[tuple[str, str]], poses: np.ndarray) -> Any:
+    """tf2_msgs/TFMessage: transform i from ``frames[i]`` = (parent, child) with the 4x4
+    pose ``poses[i]`` of the child in the parent [m], stamped ``stamp_ns``."""
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+
+    out = TFMessage()
+    stamp = ns_to_stamp(stamp_ns)
+    quat = np.empty(4)
+    for (parent, child), pose in zip(frames, poses, strict=True):
+        t = TransformStamped()
+        t.header.stamp, t.header.frame_id, t.child_frame_id = stamp, parent, child
+        pose_quaternion(np.ascontiguousarray(pose, dtype=float), quat)
+        r, v = t.transform.rotation, t.transform.translation
+        r.w, r.x, r.y, r.z = quat.tolist()
+        v.x, v.y, v.z = pose[0, 3].item(), pose[1, 3].item(), pose[2, 3].item()
+        out.transforms.append(t)
+    return out
 
 
 def pose_from_message(msg: PoseStamped) -> tuple[int, np.ndarray]:

@@ -4,8 +4,10 @@
 In: ``effort_command`` (sensor_msgs/JointState, effort field, stamped with the state it
 answers), ``forward_effort_controller/commands`` (std_msgs/Float64MultiArray, ros2_control
 style). Out: ``joint_states``, ``tcp_path`` (nav_msgs/Path of the FK of the measured joints;
-``tcp_batch_size: 1``: PoseStamped on ``tcp_pose``), ``/tcp_markers``, ``/robot_description``,
-``/clock`` (lockstep), ``/diagnostics``. Services ``~/start``, ``~/stop``, ``~/reset``. A
+``tcp_batch_size: 1``: PoseStamped on ``tcp_pose``), ``/tcp_markers``, ``/robot_description``
+(the URDF of its ``robot.*`` set, transient local: a viewer joining later gets it), with
+``tf_rate_hz`` > 0 ``/tf`` (the measured joints at that rate, as robot_state_publisher
+publishes them) and ``/tf_static``, ``/clock`` (lockstep), ``/diagnostics``. Services ``~/start``, ``~/stop``, ``~/reset``. A
 period thread ticks the arm at its due times on the steady clock; it and the executor's
 callbacks share one lock.
 """
@@ -25,6 +27,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
+from tf2_msgs.msg import TFMessage
 from visualization_msgs.msg import MarkerArray
 from std_srvs.srv import Trigger
 
@@ -33,14 +36,14 @@ from ur5_smfc.core.errors import InvalidCommandError
 from ur5_smfc.core.plant import plant_from_config
 from ur5_smfc.core.robot import JOINT_NAMES, robot_from_config
 from ur5_smfc.core.markers import PathTrace, tcp_markers
-from ur5_smfc.core.urdf import urdf_from_parameters
+from ur5_smfc.core.urdf import kinematic_tree, urdf_from_parameters
 from ur5_smfc.core.timing import DurationStats, check_period_s
-from ur5_smfc.nodes.conversions import marker_array_message, path_message, pose_message
+from ur5_smfc.nodes.conversions import marker_array_message, path_message, pose_message, tf_message
 from ur5_smfc.nodes.diagnostics import (LEVELS, OK, CountedPublisher, Status, connection_status,  # noqa: I001
                                         diagnostic_array, final_report, report_events, timing_values)
 from ur5_smfc.nodes.parameters import node_options, declare_parameters, help_text, node_sections
 from ur5_smfc.nodes.qos import (DIAGNOSTICS_QOS, MARKER_QOS, ROBOT_DESCRIPTION_QOS,  # noqa: I001
-                                TCP_POSE_QOS, stream_qos, stream_writer_qos)
+                                TCP_POSE_QOS, TF_QOS, TF_STATIC_QOS, stream_qos, stream_writer_qos)
 from ur5_smfc.nodes.runtime import diagnostics_timer, run_node, wall_timer
 from ur5_smfc.nodes.settings import HARDWARE, SUMMARIES
 from ur5_smfc.nodes.state_codec import JointStateCodec
@@ -78,7 +81,20 @@ class Ur5HardwareNode(Node):
         self.pub_clock = CountedPublisher(self.create_publisher(Clock, "/clock", stream_writer_qos(True))) if self.lockstep else None
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", DIAGNOSTICS_QOS)
         self.pub_markers = self.create_publisher(MarkerArray, "/tcp_markers", MARKER_QOS)  # the actual TCP path
-        self.create_publisher(String, "/robot_description", ROBOT_DESCRIPTION_QOS).publish(String(data=urdf_from_parameters(params)))
+        self.pub_description = self.create_publisher(String, "/robot_description", ROBOT_DESCRIPTION_QOS)
+        self.pub_description.publish(String(data=urdf_from_parameters(params)))  # once: transient local keeps it
+        self._tf_published = -1  # the step whose transforms went out last
+        if v["tf_rate_hz"] > 0.0:
+            self._tree = kinematic_tree(params)
+            columns = self._tree.columns(JOINT_NAMES)
+            assert columns is not None, "the URDF of the robot names the arm's six joints"
+            self._tf_columns = columns
+            self._tf_frames = [(j.parent, j.child) for j in self._tree.movable_joints]
+            self.pub_tf = self.create_publisher(TFMessage, "/tf", TF_QOS)
+            static = self._tree.static_transforms()
+            self.create_publisher(TFMessage, "/tf_static", TF_STATIC_QOS).publish(
+                tf_message(0, [(p, c) for p, c, _ in static], np.array([pose for _, _, pose in static])))
+            wall_timer(self, 1.0 / v["tf_rate_hz"], self._publish_tf)
         # the 1 kHz path as serialized CDR (docs/nodes.md): state and /clock bytes out, raw commands in
         self.codec = JointStateCodec(JOINT_NAMES)
         self.sub_effort = self.create_subscription(JointState, "effort_command", self._on_effort, qos, raw=True)
@@ -214,6 +230,15 @@ class Ur5HardwareNode(Node):
                 return
             self._path_published, points, stamp_ns = self._path.added, self._path.points(), self.arm.current_stamp_ns
         self.pub_markers.publish(marker_array_message(tcp_markers("actual", points, stamp_ns)))
+
+    def _publish_tf(self) -> None:
+        """/tf of the newest state (the timer's; off the 1 kHz path): the transforms of the
+        movable joints, stamped as the state; nothing new while time does not move."""
+        with self._lock:
+            if not (self.arm.running or self.arm.done) or self.arm.k == self._tf_published:
+                return
+            self._tf_published, q, stamp_ns = self.arm.k, self.arm.q, self.arm.current_stamp_ns
+        self.pub_tf.publish(tf_message(stamp_ns, self._tf_frames, self._tree.joint_transforms(q[self._tf_columns])[0]))
 
     def _flush_tcp(self) -> None:
         """Publish the batched FK poses (nav_msgs/Path on tcp_path), if any."""

@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 __all__ = [
     "LOCKSTEP_QOS", "LOCKSTEP_WRITER_QOS", "REALTIME_QOS", "REALTIME_WRITER_QOS", "REFERENCE_QOS", "DIAGNOSTICS_QOS",
-    "TCP_POSE_QOS", "ROBOT_DESCRIPTION_QOS", "MARKER_QOS", "stream_qos", "stream_writer_qos",
+    "TCP_POSE_QOS", "ROBOT_DESCRIPTION_QOS", "MARKER_QOS", "TF_QOS", "TF_STATIC_QOS", "stream_qos", "stream_writer_qos",
 ]
 
 LOCKSTEP_QOS = QoSProfile(
@@ -82,6 +82,11 @@ ROBOT_DESCRIPTION_QOS = QoSProfile(
 )
 #: /tcp_markers: a default publisher's (keep last 10, reliable, volatile), as in the bags.
 MARKER_QOS = DIAGNOSTICS_QOS
+#: /tf: as robot_state_publisher and tf2's broadcaster offer it (keep last 100, reliable, volatile).
+TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+#: /tf_static: tf2's static broadcaster's (keep last 1, reliable, transient local).
+TF_STATIC_QOS = ROBOT_DESCRIPTION_QOS
 
 
 def stream_qos(lockstep: bool) -> QoSProfile:

@@ -89,6 +89,8 @@ HARDWARE = (
     Param("tcp_batch_size", 10, "FK poses a message (1: PoseStamped on tcp_pose; more: nav_msgs/Path on "
           "tcp_path)", 1, 1000),
     Param("diagnostics_period_s", 1.0, "wall period of /diagnostics [s]", 0.01, 60.0),
+    Param("tf_rate_hz", 0.0, "publish /tf (the measured joints, as robot_state_publisher does) this often, on the "
+          "wall clock, and /tf_static once, for a live viewer [Hz] (0: off)", 0.0, 1000.0),
 )
 
 #: smfc_controller (sections robot.*, uncertainty.*, controller.*).
