@@ -13,7 +13,8 @@ from ur5_smfc.core.experiment import plant_from_config, robot_from_config
 
 def test_a_stopped_real_time_arm_publishes_every_stride_even_when_answered() -> None:
     """In a protective stop the states go out every ``stopped_publish_period_s`` whether or
-    not a controller answers them; the braked periods are missing commands, not overruns."""
+    not a controller answers them; the braked periods are stopped periods (issue 31: neither
+    missing commands nor answered ones), not overruns."""
     params = robot_from_config({})
     arm = SimulatedArm(plant_from_config({}, params, 1e-3), ArmConfig(mode="realtime"), np.array(
         [0.0, -1.57, 0.0, -1.57, 0.0, 0.0]))
@@ -31,5 +32,6 @@ def test_a_stopped_real_time_arm_publishes_every_stride_even_when_answered() -> 
         assert arm.next_tick_ns == arm.t0_ns + (state.step + stride) * dt
     counts = arm.counts
     assert counts["overrun_periods"] == 0
-    assert counts["answered_in_time"] + counts["late_commands"] + counts["missing_commands"] == counts["steps"]
+    assert counts["stopped_periods"] == counts["steps"]
+    assert counts["answered_in_time"] == counts["late_commands"] == counts["missing_commands"] == 0
     assert counts["braked_steps"] == counts["steps"] and np.all(arm.qd == 0.0)
