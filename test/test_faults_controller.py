@@ -224,8 +224,8 @@ def test_the_node_tracks_holds_a_stale_state_and_rejects_bad_inputs(rig: Rig) ->
         ({"law": "lqr"}, "law='lqr' is invalid: expected one of smfc, smc, pd"),
         ({"controller.lambda": -3.0}, "controller.lambda=-3.0 is invalid: expected a number in (0, 10000]"),
         ({"uncertainty.max_relative_error": 0.9}, "uncertainty.max_relative_error=0.9 is invalid: expected a number in [0, 0.5]"),
-        ({"controller.eta": 1.0}, "controller.eta=1.0 is not a key of smfc_controller's controller section (for law "
-                                 "'smfc'; accepted: boundary_layer_rad_s, delta,"),
+        ({"controller.eta": 1.0}, "controller.eta=1.0 is not a key of smfc_controller's controller section; did you "
+                                 "mean controller.delta? (for law 'smfc'; accepted: boundary_layer_rad_s, delta,"),
     ],
     ids=lambda v: next(iter(v)) if isinstance(v, dict) else None,
 )
