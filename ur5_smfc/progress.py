@@ -10,7 +10,13 @@ import sys
 import time
 from typing import TextIO
 
-__all__ = ["ProgressBar"]
+__all__ = ["ProgressBar", "progress_unit"]
+
+
+def progress_unit(mode: str) -> str:
+    """The unit of a run's progress: ``s simulated`` in lockstep (the hardware steps time),
+    ``s of wall-clock time`` in real time (the arm runs on the wall clock)."""
+    return "s of wall-clock time" if mode == "realtime" else "s simulated"
 
 
 class ProgressBar:

@@ -38,11 +38,13 @@ __all__ = [
     "FASTDDS_DEFAULT_PROFILE_XML",
     "FASTDDS_UDP_PROFILE_XML",
     "ISOLATION_VARIABLES",
+    "MAX_DOMAIN_ID",
     "TRANSPORT_VARIABLE",
     "WRITER_HEARTBEAT_PERIOD_S",
     "DomainLease",
     "acquire_domain",
     "apply_transport",
+    "attach_lines",
     "child_environment",
     "dds_transport",
     "fastdds_profile_path",
@@ -58,7 +60,9 @@ DEFAULT_LOCK_DIR: Path = Path(tempfile.gettempdir()) / "ur5_smfc-ros-domains"
 ISOLATION_VARIABLES: tuple[str, ...] = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")
 """Variables :func:`child_environment` owns; ``extra`` may not override them."""
 
-_MAX_DOMAIN_ID = 232  # Fast DDS: the highest id whose ports fit below 65535 on Linux
+MAX_DOMAIN_ID = 232
+"""Fast DDS: the highest ROS domain id whose ports fit below 65535 on Linux."""
+_MAX_DOMAIN_ID = MAX_DOMAIN_ID
 
 TRANSPORT_VARIABLE = "UR5_SMFC_DDS_TRANSPORT"
 """Variable of the orchestrating environment choosing the nodes' DDS transport (:data:`DDS_TRANSPORTS`)."""
@@ -374,6 +378,26 @@ def child_environment(
             raise ConfigurationError(f"extra[{key}]", value, "no override of the run's isolation variables")
         env[str(key)] = str(value)
     return env
+
+
+def attach_lines(domain_id: int, transport: str) -> list[str]:
+    """The shell lines that put another shell's ROS processes on a run's domain, with loopback
+    discovery and the nodes' DDS transport (the project's Fast DDS profile, through this
+    module's ``python -m`` output): what ``scripts/run_stack.py`` prints.
+
+    Raises:
+        ConfigurationError: ``domain_id`` out of range or an unknown transport.
+    """
+    if isinstance(domain_id, bool) or not isinstance(domain_id, int) or not 0 <= domain_id <= _MAX_DOMAIN_ID:
+        raise ConfigurationError("domain_id", domain_id, f"an integer ROS domain id in 0..{_MAX_DOMAIN_ID}")
+    if transport not in DDS_TRANSPORTS:
+        raise ConfigurationError("transport", transport, " or ".join(DDS_TRANSPORTS))
+    return [
+        f"export ROS_DOMAIN_ID={domain_id}",
+        "export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST",
+        f"export {TRANSPORT_VARIABLE}={transport}",
+        'eval "$(python -m ur5_smfc.launch.environment)"',
+    ]
 
 
 if __name__ == "__main__":

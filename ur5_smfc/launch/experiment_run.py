@@ -20,6 +20,7 @@ import contextlib
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import time
@@ -38,8 +39,15 @@ from ur5_smfc.core.experiment import NODE_SECTIONS, SECTIONS, ExperimentConfig, 
 from ur5_smfc.core.feasibility import check_trajectory
 from ur5_smfc.core.simulation import initial_joint_positions
 from ur5_smfc.launch.cpu_latency import CpuLatencyRequest
-from ur5_smfc.launch.environment import DDS_TRANSPORTS, TRANSPORT_VARIABLE, acquire_domain, dds_transport
-from ur5_smfc.launch.errors import ProcessStartError
+from ur5_smfc.launch.environment import (
+    DDS_TRANSPORTS,
+    MAX_DOMAIN_ID,
+    TRANSPORT_VARIABLE,
+    DomainLease,
+    acquire_domain,
+    dds_transport,
+)
+from ur5_smfc.launch.errors import DomainUnavailableError, ProcessStartError
 from ur5_smfc.launch.process import GroupStop, NodeProcess, write_params_file
 from ur5_smfc.launch.readiness import ReadinessProbe
 from ur5_smfc.launch.sleep_loop import start_sleep_loop
@@ -59,7 +67,11 @@ __all__ = [
     "by_hand_parameters",
     "recorder_close_timeout_s",
     "run_experiment",
+    "run_folder_name",
+    "run_law",
     "run_transport",
+    "DomainCallback",
+    "lease_domain",
 ]
 
 #: (executable, node name), in start order; stopped in reverse, the recorder last.
@@ -84,6 +96,8 @@ RECORDER_CLOSE_S_PER_MIB = 0.1
 ProgressCallback = Callable[[float, float, str], None]
 #: Called once time has started, with the PID of every node by name.
 StartCallback = Callable[[Mapping[str, int]], None]
+#: Called once the run's ROS domain is leased, with its id (before any node starts).
+DomainCallback = Callable[[int], None]
 
 
 class RunError(Ur5SmfcError):
@@ -150,6 +164,9 @@ class RunOptions:
             it, 0.90 to 1.02 without; real time: see the module). None: no request.
         transport: the nodes' DDS transport (:data:`~ur5_smfc.launch.environment.DDS_TRANSPORTS`);
             None: ``UR5_SMFC_DDS_TRANSPORT`` if set, else by mode (:func:`run_transport`).
+        domain_id: the ROS domain id to run in, leased as any other (refused while another
+            run holds it); None: a free one (:func:`lease_domain`). An exported
+            ``ROS_DOMAIN_ID`` is never used on its own: pass it here.
     """
 
     mode: str = "lockstep"
@@ -165,6 +182,7 @@ class RunOptions:
     realtime_priority: int | None = 50
     cpu_latency_us: int | None = 0
     transport: str | None = None
+    domain_id: int | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in ("lockstep", "realtime"):
@@ -181,10 +199,56 @@ class RunOptions:
                 raise ConfigurationError(name, value, f"a number in [{low}, {high}]")
         if self.transport is not None and self.transport not in DDS_TRANSPORTS:
             raise ConfigurationError("transport", self.transport, "None or one of " + ", ".join(DDS_TRANSPORTS))
-        for name, low, high in (("realtime_priority", 1, 99), ("cpu_latency_us", 0, 10**6)):
+        for name, low, high in (("realtime_priority", 1, 99), ("cpu_latency_us", 0, 10**6), ("domain_id", 0, MAX_DOMAIN_ID)):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high):
                 raise ConfigurationError(name, value, f"None or an integer in [{low}, {high}]")
+
+
+def lease_domain(domain_id: int | None = None) -> DomainLease:
+    """The lease of a run's ROS domain: ``domain_id`` if given (its lock, so that no other
+    run of the project shares it), else a free one (:func:`~ur5_smfc.launch.environment.acquire_domain`).
+
+    Raises:
+        DomainUnavailableError: ``domain_id`` is held by another run, or every candidate is.
+        ConfigurationError: ``domain_id`` out of range.
+    """
+    if domain_id is None:
+        return acquire_domain()
+    try:
+        return acquire_domain(candidates=[domain_id])
+    except DomainUnavailableError as err:
+        raise DomainUnavailableError(
+            f"ROS domain {domain_id} is in use by another run of this machine (choose another --domain-id, "
+            "or leave it out for a free one)"
+        ) from err
+
+
+def run_law(config: ExperimentConfig, options: RunOptions) -> str:
+    """The control law a run uses: ``options.law``, else the experiment's (``smfc`` when it names none)."""
+    return options.law or str(config.section("controller").get("law", "smfc"))
+
+
+_FOLDER_UNSAFE = re.compile(r"[^A-Za-z0-9.-]+")
+
+
+def run_folder_name(experiment: str, law: str, mode: str) -> str:
+    """The output folder of a run, one per experiment, law and mode: ``default_smc_lockstep``
+    (``run.sh`` and ``run_experiment.py`` without ``--out`` write ``out/<this>``). Characters
+    other than letters, digits, ``.`` and ``-`` in the experiment's name become ``-``, so that
+    the three parts stay apart on ``_``.
+
+    Raises:
+        ConfigurationError: an empty experiment name, an unknown law or mode.
+    """
+    if law not in ("smfc", "smc", "pd"):
+        raise ConfigurationError("law", law, "'smfc', 'smc' or 'pd'")
+    if mode not in ("lockstep", "realtime"):
+        raise ConfigurationError("mode", mode, "'lockstep' or 'realtime'")
+    name = _FOLDER_UNSAFE.sub("-", experiment).strip("-.")
+    if not name:
+        raise ConfigurationError("experiment name", experiment, "a name with a letter or digit")
+    return f"{name}_{law}_{mode}"
 
 
 def run_transport(options: RunOptions, environ: Mapping[str, str] | None = None) -> str:
@@ -513,6 +577,7 @@ def run_experiment(
     options: RunOptions | None = None,
     progress: ProgressCallback | None = None,
     on_start: StartCallback | None = None,
+    on_domain: DomainCallback | None = None,
 ) -> dict[str, Any]:
     """Run ``config`` through the five node processes; write and return the summary.
 
@@ -525,8 +590,11 @@ def run_experiment(
         on_start: called once time has started with ``{node: pid}`` (to attach a profiler,
             or to inject a fault in a test); like ``progress`` it runs in the orchestrating
             thread, so it must return promptly.
+        on_domain: called with the run's ROS domain id once it is leased, before any node
+            starts (to say where to attach).
 
     Raises:
+        DomainUnavailableError: ``options.domain_id`` is in use by another run.
         InfeasibleTrajectoryError: the reference fails the feasibility check (nothing started).
         NodeDiedError: a node died, while starting or during the run (the others stopped,
             the bag kept).
@@ -551,7 +619,7 @@ def run_experiment(
     summary: dict[str, Any] = {
         "experiment": config.name,
         "mode": options.mode,
-        "law": options.law or config.section("controller").get("law", "smfc"),
+        "law": run_law(config, options),
         "steps_planned": config.steps,
         "duration_s": config.duration_s,
         "feasibility": feasibility.summary(),
@@ -566,8 +634,10 @@ def run_experiment(
     latency = CpuLatencyRequest(options.cpu_latency_us) if options.cpu_latency_us is not None else None
     survivors: GroupStop | None = None  # after a failure: every node but the recorder, stopped at once
     recorder_stop: GroupStop | None = None  # after a death: the recorder's, begun once the survivors reported
-    with acquire_domain() as domain, (latency or contextlib.nullcontext()):
+    with lease_domain(options.domain_id) as domain, (latency or contextlib.nullcontext()):
         summary["ros_domain_id"] = domain.domain_id
+        if on_domain is not None:
+            on_domain(domain.domain_id)
         if latency is not None:
             summary["cpu_latency_request"] = {
                 "max_latency_us": latency.max_latency_us, "held": latency.held, "refusal": latency.refusal,
