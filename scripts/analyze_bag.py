@@ -9,7 +9,9 @@
 
     analyze_bag.py A B C --out DIR [--labels PD SMC SMFC]
         DIR/<label>/...    the above for each bag
-        DIR/comparison.json, DIR/comparison.md   one row per bag, Table 3 style
+        DIR/report.md, DIR/comparison.json   one row per bag, Table 3 style, with each run's
+                           mode, law and real-time timing (late or missing periods,
+                           protective stops, command latency)
         DIR/figures/compare_*.png                the runs overlaid (--figures comparison: only these)
 
 The reference streams may be batched: /joint_reference with several points per message
@@ -23,7 +25,7 @@ parent's for a bag called "bag", as run_experiment.py writes DIR/bag).
 
 A damaged bag (recording killed, disk full) is analysed as far as its MCAP chunks are
 intact, with a warning; --strict refuses it instead. When a summary.json lies beside the
-bag (run_experiment.py's layout), its figures are compared exactly with the analysis;
+bag (run_experiment.py's layout), its numbers are compared exactly with the analysis;
 --check-summary makes a difference (or no summary) an error.
 
 Exit status: 0 done; 1 a bag cannot be read or analysed (the message names the file and
@@ -104,34 +106,59 @@ def _write_json(path: Path, data: Any) -> None:
     path.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n")
 
 
+def _read_summary(bag: Path) -> tuple[Path, dict[str, Any] | None]:
+    """The summary.json beside ``bag`` and its content (None when there is none).
+
+    Raises:
+        BagAnalysisError: it exists but is not readable JSON.
+    """
+    summary_file = _summary_beside(bag)
+    if not summary_file.is_file():
+        return summary_file, None
+    try:
+        summary = json.loads(summary_file.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise BagAnalysisError(bag, f"{summary_file} is not readable JSON: {err}") from err
+    return summary_file, summary if isinstance(summary, dict) else {}
+
+
 def _analyse(bag: Path, label: str | None, args: argparse.Namespace, topics: TopicNames) -> BagAnalysis:
+    """Analyse one bag; print each warning once, unless the run's summary.json holds it
+    already (``run_experiment.py`` printed it when the run ended)."""
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             analysis = analyze_bag(bag, recover=not args.strict, topics=topics, label=label)
         finally:
-            for w in caught:
-                print(f"{PROG}: warning: {bag}: {w.message}", file=sys.stderr)
+            try:
+                summary = _read_summary(bag)[1] or {}
+            except BagAnalysisError:
+                summary = {}
+            said = set((summary.get("metrics") or {}).get("warnings") or [])
+            texts = list(dict.fromkeys(str(w.message) for w in caught))  # each once
+            for text in texts:
+                if text not in said:
+                    print(f"{PROG}: warning: {bag}: {text}", file=sys.stderr)
+            if any(text in said for text in texts):
+                print(f"{PROG}: {bag}: {sum(text in said for text in texts)} warnings as printed when the run "
+                      "ended (report.md lists them)", file=sys.stderr)
     return analysis
 
 
-def _write_run(analysis: BagAnalysis, out: Path, args: argparse.Namespace) -> tuple[SummaryComparison | None, Path]:
+def _write_run(
+    analysis: BagAnalysis, out: Path, args: argparse.Namespace
+) -> tuple[SummaryComparison | None, Path, dict[str, Any] | None]:
     out.mkdir(parents=True, exist_ok=True)
     _write_json(out / "metrics.json", analysis.metrics)
     figures = run_figures(analysis, out / "figures") if args.figures == "all" else []
-    summary_file = _summary_beside(analysis.path)
-    check = None
-    if summary_file.is_file():
-        try:
-            summary = json.loads(summary_file.read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise BagAnalysisError(analysis.path, f"{summary_file} is not readable JSON: {err}") from err
-        check = compare_with_summary(analysis.metrics, summary if isinstance(summary, dict) else {})
+    summary_file, summary = _read_summary(analysis.path)
+    check = None if summary is None else compare_with_summary(analysis.metrics, summary)
     report = run_report(
-        analysis.metrics, [str(p.relative_to(out)) for p in figures], check, str(summary_file) if check else None
+        analysis.metrics, [str(p.relative_to(out)) for p in figures], check, str(summary_file) if check else None,
+        summary,
     )
     (out / "report.md").write_text(report)
-    return check, summary_file
+    return check, summary_file, summary
 
 
 def _distinct_labels(analyses: Sequence[BagAnalysis]) -> list[BagAnalysis]:
@@ -165,17 +192,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         analyses = _distinct_labels(analyses)
         single = len(analyses) == 1
         reports: dict[str, str] = {}
+        summaries: dict[str, dict[str, Any]] = {}
         for a in analyses:
             run_dir = args.out if single else args.out / label_slug(a.label)
-            check, summary_file = _write_run(a, run_dir, args)
+            check, summary_file, summary = _write_run(a, run_dir, args)
+            summaries[a.label] = summary or {}
             reports[a.label] = str((run_dir / "report.md").relative_to(args.out))
             m = a.metrics
             e_p, e_o = (f"{v:.4g}" if v is not None else "n/a" for v in (m["E_p"], m["E_o"]))
             line = f"{a.label}: {m['steps']['samples']} samples, E_p = {e_p} m, E_o = {e_o} -> {run_dir}"
             print(line)
             if check is not None:
-                verdict = "agrees exactly" if check.agrees else f"{len(check.mismatches)} differences"
-                print(f"{a.label}: {summary_file}: {check.compared} figures compared, {verdict}")
+                verdict = "all equal" if check.agrees else f"{len(check.mismatches)} differ"
+                print(f"{a.label}: {summary_file}: {check.compared} numbers compared with the analysis, {verdict}")
                 for mismatch in check.mismatches:
                     print(f"  {mismatch}", file=sys.stderr)
             if args.check_summary and (check is None or not check.agrees):
@@ -183,15 +212,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"{PROG}: error: {a.path}: summary {summary_file} {what}", file=sys.stderr)
                 status = EXIT_SUMMARY_MISMATCH
         if not single:
-            table = comparison_table([a.metrics for a in analyses])
+            table = comparison_table([a.metrics for a in analyses], [summaries[a.label] for a in analyses])
             _write_json(args.out / "comparison.json", table)
             figures = (
                 [] if args.figures == "none" else comparison_figures(analyses, table["rows"], args.out / "figures")
             )
-            (args.out / "comparison.md").write_text(
+            (args.out / "report.md").write_text(
                 comparison_report(table, [str(p.relative_to(args.out)) for p in figures], reports)
             )
-            print(f"comparison of {len(analyses)} runs -> {args.out / 'comparison.md'}")
+            print(f"comparison of {len(analyses)} runs -> {args.out / 'report.md'}")
     except (BagReadError, BagAnalysisError) as err:
         strict_refusal = args.strict and isinstance(err, BagReadError)
         hint = " (run without --strict to analyse the intact part)" if strict_refusal else ""

@@ -332,8 +332,8 @@ def test_misaligned_missing_and_repeated_stamps_are_dropped_and_reported(tmp_pat
     gone = {10, 11, 12, 200, 499, 300, 301}
     keep = np.array([k for k in range(N_STEPS) if k not in gone])
     check_figures(m, expected(Run(), keep))  # the repeated /joint_states (q + 1 rad) was ignored
-    assert m["streams"]["/tcp_pose"] == {"messages": 497, "duplicates": 0, "dropped": 497 - keep.size}
-    assert m["streams"]["/joint_states"] == {"messages": 501, "duplicates": 1, "dropped": 501 - keep.size}
+    assert m["streams"]["/tcp_pose"] == {"samples": 497, "duplicates": 0, "dropped": 497 - keep.size}
+    assert m["streams"]["/joint_states"] == {"samples": 501, "duplicates": 1, "dropped": 501 - keep.size}
     assert m["streams"]["/effort_command"]["dropped"] == N_STEPS - keep.size
     assert m["steps"]["missing_steps"] == 6  # 10-12, 200, 300-301 inside the span; 499 ends it
     assert m["steps"]["last_stamp_ns"] == 498 * DT_NS
@@ -492,8 +492,11 @@ def test_comparison_of_three_runs(tmp_path: Path) -> None:
         assert row["saturation_fraction_any"] == exp["saturation_any"] and row["ik_failures"] == 2.0
         assert row["law"] == row["label"]
     md = comparison_report(table)
-    assert "| Method | E_p (m) | E_o (rad) | law (from /diagnostics) |" in md
-    assert "| smfc | 0.0001 | 0.0002 | smfc |" in md
+    assert "| Method | mode | law | E_p (m) | E_o (-) | paper E_p (m) | paper E_o (-) |" in md
+    assert "| smfc | lockstep | smfc | 0.0001 | 0.0002 | 8.255e-05 | 0.0002086 |" in md
+    assert all(row["mode"] == "lockstep" and row["protective_stops"] is None for row in table["rows"])
+    with pytest.raises(ValueError, match="2 summaries for 3 runs"):
+        comparison_table([a.metrics for a in analyses], [{}, {}])
     with pytest.raises(ValueError, match="distinct labels"):
         comparison_table([analyses[0].metrics, analyses[0].metrics])
     # the overlaid figures are drawn and checked in test_scripts_analyze.py

@@ -420,7 +420,7 @@ def test_batched_bag_gives_exactly_the_metrics_of_the_one_instant_bag(
     assert ("/cartesian_reference" in m["streams"]) == (path is None)
     # the streams count samples (instants); the topics count messages
     n_joint_messages = N_STEPS if joints is None else len(batches(sizes(joints), steps))
-    assert m["streams"]["/joint_reference"] == {"messages": N_STEPS, "duplicates": 0, "dropped": 0}
+    assert m["streams"]["/joint_reference"] == {"samples": N_STEPS, "duplicates": 0, "dropped": 0}
     assert m["topics"]["/joint_reference"]["messages"] == n_joint_messages
     if path is not None:
         assert m["topics"]["/cartesian_path"] == {
@@ -451,7 +451,7 @@ def test_lost_batches_drop_their_instants_as_lost_single_messages_do(tmp_path: P
     assert_same_run(b.run, s.run)
     keep = np.array([k for k in steps if k not in lost_joint and k not in lost_cart])
     check_figures(b.metrics, expected(Run(), keep))
-    assert b.metrics["streams"]["/cartesian_path"] == {"messages": N_STEPS - 10, "duplicates": 0,
+    assert b.metrics["streams"]["/cartesian_path"] == {"samples": N_STEPS - 10, "duplicates": 0,
                                                         "dropped": N_STEPS - 10 - keep.size}
     assert b.metrics["steps"]["missing_steps"] == len(lost_joint) + len(lost_cart)
     assert [str(w.message) for w in record_b] == [
@@ -478,11 +478,11 @@ def test_overlapping_batches_keep_the_first_copy_of_each_instant(single: Any, tm
     check_figures(m, expected(Run()))
     assert_same_run(analysis.run, single.run)
     sent = sum(len(h) for h in horizon)
-    assert m["streams"]["/joint_reference"] == {"messages": sent, "duplicates": sent - N_STEPS,
+    assert m["streams"]["/joint_reference"] == {"samples": sent, "duplicates": sent - N_STEPS,
                                                 "dropped": sent - N_STEPS}
-    assert m["streams"]["/cartesian_path"] == {"messages": N_STEPS, "duplicates": 0, "dropped": 0}
+    assert m["streams"]["/cartesian_path"] == {"samples": N_STEPS, "duplicates": 0, "dropped": 0}
     assert [str(w.message) for w in record] == [
-        (f"/joint_reference: {sent - N_STEPS} of {sent} messages not in the common stamps "
+        (f"/joint_reference: {sent - N_STEPS} of its {sent} samples are not used (not every stream has their stamp) "
          f"({sent - N_STEPS} repeat an earlier stamp)")]
 
 
@@ -496,8 +496,8 @@ def test_both_cartesian_topics_are_merged(single: Any, tmp_path: Path) -> None:
     m = analysis.metrics
     assert_same_run(analysis.run, single.run)
     check_figures(m, expected(Run()))
-    assert m["streams"]["/cartesian_reference"] == {"messages": 250, "duplicates": 0, "dropped": 0}
-    assert m["streams"]["/cartesian_path"] == {"messages": 250, "duplicates": 0, "dropped": 0}
+    assert m["streams"]["/cartesian_reference"] == {"samples": 250, "duplicates": 0, "dropped": 0}
+    assert m["streams"]["/cartesian_path"] == {"samples": 250, "duplicates": 0, "dropped": 0}
     assert {k: v for k, v in comparable(m).items() if k != "streams"} == {
         k: v for k, v in comparable(single.metrics).items() if k != "streams"}
 
@@ -523,9 +523,10 @@ def test_merged_topics_keep_the_first_received_copy_of_an_instant(
         analysis = analyze_bag(bag)
     m = analysis.metrics
     assert [str(w.message) for w in record] == [
-        f"{other}: {N_STEPS} of {N_STEPS} messages not in the common stamps ({N_STEPS} repeat an earlier stamp)"]
-    assert m["streams"][kept] == {"messages": N_STEPS, "duplicates": 0, "dropped": 0}
-    assert m["streams"][other] == {"messages": N_STEPS, "duplicates": N_STEPS, "dropped": N_STEPS}
+        f"{other}: {N_STEPS} of its {N_STEPS} samples are not used (not every stream has their stamp) "
+        f"({N_STEPS} repeat an earlier stamp)"]
+    assert m["streams"][kept] == {"samples": N_STEPS, "duplicates": 0, "dropped": 0}
+    assert m["streams"][other] == {"samples": N_STEPS, "duplicates": N_STEPS, "dropped": N_STEPS}
     p_ref = single.run.p_ref + (offset if path_first else 0.0)
     np.testing.assert_array_equal(analysis.run.p_ref, p_ref)
     np.testing.assert_array_equal(analysis.run.R_ref, single.run.R_ref)

@@ -37,7 +37,7 @@ START_DEADLINE_S = 90.0
 CLIENT_DEADLINE_S = 120.0
 STOP_DEADLINE_S = 60.0
 # the goal's end, held: lockstep follows exactly; real time with the real-time gains
-HELD_BOUND_RAD = {"lockstep": 1e-3, "realtime": 1e-2}
+HELD_BOUND_RAD = {"lockstep": 1e-3, "realtime": 5e-3}
 MODES = [pytest.param("lockstep", marks=pytest.mark.stack), pytest.param("realtime", marks=pytest.mark.realtime)]
 
 

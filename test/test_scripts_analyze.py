@@ -101,9 +101,11 @@ def test_one_bag_end_to_end_without_rclpy(experiment_dir: Path, tmp_path: Path) 
     summary = json.loads((experiment_dir / "summary.json").read_text())["metrics"]
     for key in ("E_p", "E_o", "tracking", "torque", "steps", "streams", "ik", "timing", "controller"):
         assert metrics[key] == summary[key], key
-    assert "figures compared, agrees exactly" in res.stdout
+    assert "numbers compared with the analysis, all equal" in res.stdout
     report = (out / "report.md").read_text()
-    assert "agree exactly with this analysis" in report and "# Run `smfc`" in report
+    assert "numbers shared with this analysis are equal" in report and report.startswith("# Run `smfc`")
+    # the summary opens the report; the diagnostics are in its appendix
+    assert report.index("## Summary") < report.index("## Tracking") < report.index("## Appendix")
     figures = sorted(p.name for p in (out / "figures").iterdir())
     assert figures == ["cartesian_xyz.png", "joints.png", "orientation.png", "torques.png", "tracking_error.png",
                        "xy_plane.png"]
@@ -124,8 +126,9 @@ def test_check_summary_detects_a_difference(experiment_dir: Path, tmp_path: Path
     assert not (tmp_path / "out" / "figures").exists()
     # without --check-summary the difference is reported, not fatal
     res = main(run_dir / "bag", "--out", tmp_path / "out2", "--no-figures")
-    assert res.returncode == 0 and "1 differences" in res.stdout
-    assert "differ from this analysis" in (tmp_path / "out2" / "report.md").read_text()
+    assert res.returncode == 0 and "numbers compared with the analysis, 1 differ" in res.stdout
+    report = (tmp_path / "out2" / "report.md").read_text()
+    assert "shared with this analysis differ from it" in report and "**1 of 118 numbers differ**" in report
 
 
 def test_truncated_bag_strict_error_or_partial_analysis(tmp_path: Path, main: Callable[..., Result]) -> None:
@@ -164,8 +167,14 @@ def test_three_laws_give_the_table3_comparison(tmp_path: Path, main: Callable[..
     for row, run in zip(table["rows"], runs.values()):
         assert row["E_p_m"] == pytest.approx(np.linalg.norm(run.offset_m), rel=1e-9)
         assert row["E_o"] == pytest.approx(2 * np.sin(run.angle_rad / 4), rel=1e-7)
-    md = (out / "comparison.md").read_text()
-    assert "| PD controller | 0.01 | 0.01 | pd |" in md and "| SMFC | 0.0001 | 0.0002 | smfc |" in md
+    assert not (out / "comparison.md").exists()  # the comparison is the README's report.md
+    md = (out / "report.md").read_text()
+    # mode, law and the paper's row of that law beside each run; the hardware's timing per run
+    assert "| PD controller | lockstep | pd | 0.01 | 0.01 | 0.0104 | 0.0049 |" in md
+    assert "| SMFC | lockstep | smfc | 0.0001 | 0.0002 | 8.255e-05 | 0.0002086 |" in md
+    assert "These runs differ in their laws" in md
+    assert "| run | mode | periods | late | missing | of which overrun |" in md and "| SMFC | lockstep | 499 |" in md
+    assert {r["mode"] for r in table["rows"]} == {"lockstep"}
     assert "[SMC method](SMC_method/report.md)" in md
     for label in ("PD_controller", "SMC_method", "SMFC"):
         assert (out / label / "metrics.json").is_file() and (out / label / "report.md").is_file()
@@ -208,7 +217,7 @@ def test_batched_reference_bag_and_the_path_topic_option(tmp_path: Path, main: C
     assert res.returncode == 0 and res.stderr == "", res.stderr
     metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
     check_figures(metrics, expected(Run()))
-    assert metrics["streams"]["/desired_path"] == {"messages": N_STEPS, "duplicates": 0, "dropped": 0}
+    assert metrics["streams"]["/desired_path"] == {"samples": N_STEPS, "duplicates": 0, "dropped": 0}
     assert "`/desired_path`" in (tmp_path / "out" / "report.md").read_text()
     res = main(bag, "--out", tmp_path / "x", "--cartesian-path-topic", "/cartesian_reference")
     assert res.returncode == 2 and "must differ" in res.stderr

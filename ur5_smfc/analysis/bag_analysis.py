@@ -62,7 +62,7 @@ __all__ = [
     "label_slug",
 ]
 
-METRICS_SCHEMA = "ur5_smfc.bag_metrics/1"
+METRICS_SCHEMA = "ur5_smfc.bag_metrics/2"
 """Value of the ``schema`` key of every :func:`metrics_from_bag` dictionary."""
 
 CARTESIAN_FIELDS: tuple[str, ...] = (
@@ -327,7 +327,8 @@ class _Stream:
         return values[self.rows[pos]]
 
     def report(self, common: np.ndarray) -> dict[str, dict[str, int]]:
-        """Per topic: ``messages`` (samples), ``duplicates`` (samples repeating an earlier
+        """Per topic: ``samples`` (messages, or the points / poses of a batched topic's
+        messages), ``duplicates`` (samples repeating an earlier
         stamp of the stream) and ``dropped`` (samples not used on the common stamps)."""
         kept = np.zeros(self.messages, dtype=bool)
         kept[self.rows] = True
@@ -338,7 +339,7 @@ class _Stream:
             mine = self.origin == i
             messages = int(mine.sum())
             out[topic] = {
-                "messages": messages,
+                "samples": messages,
                 "duplicates": int((mine & ~kept).sum()),
                 "dropped": messages - int((mine & used).sum()),
             }
@@ -632,7 +633,8 @@ def analyze_bag(
             if entry["dropped"]:
                 _warn(
                     notes,
-                    f"{topic}: {entry['dropped']} of {entry['messages']} messages not in the common stamps"
+                    f"{topic}: {entry['dropped']} of its {entry['samples']} samples are not used "
+                    "(not every stream has their stamp)"
                     + (f" ({entry['duplicates']} repeat an earlier stamp)" if entry["duplicates"] else ""),
                 )
 
@@ -824,7 +826,7 @@ def metrics_from_bag(
       ``clipped_steps_per_joint``, ``command_max_abs_nm``; or None;
     - ``steps``: ``samples`` (common stamps N), ``first_stamp_ns``, ``last_stamp_ns``,
       ``duration_s``, ``dt_s`` (most frequent stamp difference), ``missing_steps`` (gaps);
-    - ``streams``: topic -> ``messages``, ``duplicates``, ``dropped`` (not in the join),
+    - ``streams``: topic -> ``samples``, ``duplicates``, ``dropped`` (not in the join), all
       counted in samples: messages, or the points / poses of a batched topic's messages
       (``topics`` has the message counts);
     - ``ik``, ``timing``, ``controller``: last diagnostic values of the nodes ``ekf_ik``,
@@ -913,7 +915,30 @@ def compare_with_summary(metrics: Mapping[str, Any], summary: Mapping[str, Any])
 _LABEL_SAFE = re.compile(r"[^A-Za-z0-9_.-]+")
 
 
-def comparison_table(metrics: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+_TIMING_COUNTS = ("steps", "late_commands", "missing_commands", "overrun_periods", "protective_stops")
+_TIMING_TIMES = ("latency_p50_us", "latency_p99_us", "latency_max_us")
+
+
+def _timing_row(m: Mapping[str, Any], summary: Mapping[str, Any]) -> dict[str, Any]:
+    """The mode and the hardware's timing of one run for the comparison (from the bag's last
+    ``ur5_hardware`` diagnostics; the mode from summary.json where there is one)."""
+    hw = m.get("timing") or {}
+
+    def number(key: str) -> float | None:
+        value = hw.get(key)
+        return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else None
+
+    row: dict[str, Any] = {"mode": summary.get("mode") or hw.get("mode"), "experiment": summary.get("experiment")}
+    row.update({key: (None if number(key) is None else int(number(key))) for key in _TIMING_COUNTS})  # type: ignore[arg-type]
+    row.update({key: number(key) for key in _TIMING_TIMES})
+    steps, late, missing = row["steps"], row["late_commands"], row["missing_commands"]
+    row["late_or_missing_fraction"] = (late + missing) / steps if steps and late is not None and missing is not None else None
+    return row
+
+
+def comparison_table(
+    metrics: Sequence[Mapping[str, Any]], summaries: Sequence[Mapping[str, Any] | None] | None = None
+) -> dict[str, Any]:
     """The Table 3 style comparison of several runs (one row per run, in the given order).
 
     Each row: ``label``, ``bag``, ``samples``, ``E_p_m``, ``E_o``, ``position_error_max_m``,
@@ -921,18 +946,26 @@ def comparison_table(metrics: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     ``torque_rms_nm`` (per joint), ``torque_rms_total_nm`` (the norm over the joints of the
     per-joint RMS, i.e. the RMS of ``||tau||``), ``saturation_fraction_any``, ``clipped_steps``,
     ``ik_failures`` (from the ``ik`` section when the node reports ``failures``), ``law``
-    (the controller's ``law`` diagnostic value, when it reports one).
+    (the controller's ``law`` diagnostic value, when it reports one); the run's ``mode`` and
+    ``experiment`` (from its summary.json in ``summaries``, the mode else from the hardware's
+    diagnostics) and the hardware's timing: ``steps``, ``late_commands``,
+    ``missing_commands``, ``overrun_periods`` (the arm's own, among the missing),
+    ``protective_stops``, ``late_or_missing_fraction``, ``latency_p50_us``,
+    ``latency_p99_us``, ``latency_max_us`` (None where the bag has no hardware diagnostics).
 
     Raises:
-        ValueError: no runs, or two runs with the same label.
+        ValueError: no runs, two runs with the same label, or not one summary per run.
     """
     if not metrics:
         raise ValueError("comparison_table needs at least one run")
+    if summaries is not None and len(summaries) != len(metrics):
+        raise ValueError(f"{len(summaries)} summaries for {len(metrics)} runs")
+    summaries = list(summaries) if summaries is not None else [None] * len(metrics)
     labels = [m["label"] for m in metrics]
     if len(set(labels)) != len(labels):
         raise ValueError(f"runs must have distinct labels to be compared, got {labels}")
     rows = []
-    for m in metrics:
+    for m, summary in zip(metrics, summaries):
         tr, tq = m["tracking"], m.get("torque")
         ik = m.get("ik") or {}
         rms = tr["torque_rms_nm"]
@@ -952,10 +985,11 @@ def comparison_table(metrics: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
                 "saturation_fraction_any": tr["saturation_fraction_any"],
                 "clipped_steps": None if tq is None else tq["clipped_steps"],
                 "ik_failures": ik.get("failures"),
-                "law": (m.get("controller") or {}).get("law"),
+                "law": (m.get("controller") or {}).get("law") or (summary or {}).get("law"),
+                **_timing_row(m, summary or {}),
             }
         )
-    return {"schema": "ur5_smfc.comparison/1", "joint_names": list(metrics[0]["joint_names"]), "rows": rows}
+    return {"schema": "ur5_smfc.comparison/2", "joint_names": list(metrics[0]["joint_names"]), "rows": rows}
 
 
 def label_slug(label: str) -> str:
