@@ -150,8 +150,8 @@ def _timing_sentence(metrics: Mapping[str, Any], ident: Mapping[str, str | None]
                 if ident.get("mode") == "lockstep" else
                 "in real time an answer after the next tick is late (counted above)")
         lines.append(f"- Largest state-to-command time {_seconds(worst * 1e-6)} (`latency_max_us`; p99 "
-                     f"{_seconds((p99 or 0.0) * 1e-6)}): one answer held up by the machine (a node descheduled "
-                     f"on these 2 shared cores, a garbage collection); {wait}.")
+                     f"{_seconds((p99 or 0.0) * 1e-6)}): a single answer held up, most likely by the machine (a node "
+                     f"process waiting for a CPU); {wait}.")
     return lines
 
 
