@@ -26,7 +26,6 @@ import argparse
 import signal
 import sys
 from pathlib import Path
-from types import FrameType
 
 import yaml
 
@@ -35,6 +34,7 @@ from ur5_smfc.launch.environment import MAX_DOMAIN_ID
 from ur5_smfc.launch.errors import DomainUnavailableError, ProcessStartError, ReadinessTimeoutError
 from ur5_smfc.launch.experiment_run import describe_exit_status
 from ur5_smfc.launch.live_stack import DEFAULT_PARAMS_FILE, LiveStack, LiveStackOptions, NodeEndedError
+from ur5_smfc.nodes.runtime import StopFlag
 
 __all__ = ["ATTACH_HEADER", "main"]
 
@@ -74,11 +74,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _interrupt(signum: int, frame: FrameType | None) -> None:
-    """SIGTERM as Ctrl-C: the stack's clean stop."""
-    raise KeyboardInterrupt
-
-
 def _file_law(path: Path) -> str:
     """``smfc (the parameter file's)``: the law the controller takes from the file."""
     try:
@@ -106,7 +101,11 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigurationError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    signal.signal(signal.SIGTERM, _interrupt)
+    # SIGINT and SIGTERM set a flag that the watch loop reads between its spins: the stop
+    # then begins from a clean state, never from inside an rclpy wait, and a SIGINT that this
+    # process's parent ignored (an inherited SIG_IGN, which Python keeps) still stops it
+    stop_flag = StopFlag()
+    stop_flag.install()
     stack = LiveStack(options)
     status = 0
     try:
@@ -130,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: the stack did not start: {str(err).splitlines()[0]} (logs in {args.log_dir})", file=sys.stderr)
             return 2
         _say(f"running: the arm's time has started ({stack.status_line()}); Ctrl-C stops the stack")
-        stack.run(args.status_period_s, _say)
+        stack.run(args.status_period_s, _say, lambda: stop_flag.count > 0)
+        _say(f"stopping the stack ({stop_flag.signal_name})")
     except KeyboardInterrupt:
         _say("stopping the stack (Ctrl-C)")
     except NodeEndedError as err:

@@ -12,6 +12,7 @@ the attach lines.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -105,6 +106,17 @@ class _Lines:
                 return line
 
 
+def _children_of(pid: int) -> list[int]:
+    """The PIDs whose parent is ``pid`` (the script's node processes), read from /proc."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            with contextlib.suppress(OSError, IndexError, ValueError):
+                if int(Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.append(int(entry))
+    return out
+
+
 def _user_environment() -> dict[str, str]:
     """This process's environment without anything of ROS or the project's DDS set-up: what a
     fresh shell of the user has (with the venv's python first on PATH)."""
@@ -122,8 +134,11 @@ def test_run_stack_is_attached_from_another_shell_and_follows_its_goal_until_sig
     if mode == "lockstep":
         args += ["--record", str(bag)]
     env = {**_user_environment(), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "PYTHONUNBUFFERED": "1"}
+    # started with SIGINT ignored, as a non-interactive shell starts a background job (and CI
+    # may): the script's own handler must still take the SIGINT below
     stack = subprocess.Popen(args, cwd=ROOT, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True)
+                             stderr=subprocess.STDOUT, text=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
         lines = _Lines(stack.stdout)
         lines.until(lambda line: line.startswith(ATTACH_HEADER), START_DEADLINE_S)
@@ -145,8 +160,12 @@ def test_run_stack_is_attached_from_another_shell_and_follows_its_goal_until_sig
         try:
             code = stack.wait(timeout=STOP_DEADLINE_S)
         except subprocess.TimeoutExpired:
+            nodes = _children_of(stack.pid)  # ended by their PIDs too, not left running
             stack.kill()
             stack.wait()
+            for pid in nodes:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
             raise
     stopped = lines.until(lambda line: line.startswith("stopped:"), STOP_DEADLINE_S)
     assert code == 0, "\n".join(lines.seen)

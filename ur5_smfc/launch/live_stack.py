@@ -194,27 +194,30 @@ class LiveStack:
         return (f"step {hw.get('step', '?')}: {stop}; late {hw.get('late_commands', '?')}, "
                 f"missing {hw.get('missing_commands', '?')} commands, protective stops {hw.get('protective_stops', '?')}")
 
-    def watch(self, duration_s: float) -> None:
-        """Spin the stack's probe for ``duration_s`` [s], checking every node is alive.
+    def watch(self, duration_s: float, should_stop: Callable[[], bool] = lambda: False) -> None:
+        """Spin the stack's probe for ``duration_s`` [s] (less once ``should_stop()``),
+        checking every node is alive.
 
         Raises:
             NodeEndedError: a node ended (its exit status and the end of its log).
         """
         deadline = time.monotonic() + duration_s
         assert self._probe is not None
-        while (left := deadline - time.monotonic()) > 0:
+        while (left := deadline - time.monotonic()) > 0 and not should_stop():
             for p in self.processes:
                 if not p.is_alive():
                     raise NodeEndedError(f"node {p.label} (pid {p.pid}) ended with "
                                          f"{describe_exit_status(p.returncode)}; its log: {p.stderr_path}")
             self._probe.spin_for(min(0.1, left))
 
-    def run(self, status_period_s: float, say: Callable[[str], None]) -> None:
-        """Watch the stack until a node ends (raises) or the caller is interrupted (Ctrl-C:
-        KeyboardInterrupt), saying :meth:`status_line` every ``status_period_s`` [s] (0: never)."""
-        while True:
-            self.watch(status_period_s if status_period_s > 0 else 1.0)
-            if status_period_s > 0:
+    def run(self, status_period_s: float, say: Callable[[str], None],
+            should_stop: Callable[[], bool] = lambda: False) -> None:
+        """Watch the stack until ``should_stop()`` (the caller's stop signal, checked every
+        0.1 s at most), a node ends (raises) or the caller is interrupted (KeyboardInterrupt),
+        saying :meth:`status_line` every ``status_period_s`` [s] (0: never)."""
+        while not should_stop():
+            self.watch(status_period_s if status_period_s > 0 else 1.0, should_stop)
+            if status_period_s > 0 and not should_stop():
                 say(self.status_line())
 
     # -------------------------------------------------------------- stop
