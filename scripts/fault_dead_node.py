@@ -37,6 +37,7 @@ from fault_common import ROOT, write_json
 
 from ur5_smfc.bag.errors import BagReadError
 from ur5_smfc.bag.reader import BagReader
+from ur5_smfc.launch.process import child_processes, pid_alive
 
 __all__ = ["children_of", "kill_one_run", "main"]
 
@@ -48,34 +49,15 @@ DEADLINE_S = 300.0  # longest wait for one run's start, and for its end after th
 
 
 def children_of(pid: int) -> dict[str, int]:
-    """The node processes started by ``pid``: {executable name: pid}, read from /proc."""
+    """The node processes started by ``pid``: {executable name: pid} (``child_processes``)."""
     out: dict[str, int] = {}
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as f:
-                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
-            with open(f"/proc/{entry}/cmdline", "rb") as f:
-                argv = f.read().split(b"\0")
-        except (OSError, ValueError, IndexError):
-            continue
-        if ppid != pid:
-            continue
+    for child, argv in child_processes(pid).items():
         for arg in argv[:2]:
-            name = os.path.basename(arg.decode(errors="replace"))
-            if name in NODE_NAMES:
-                out[name] = int(entry)
+            if os.path.basename(arg) in NODE_NAMES:
+                out[os.path.basename(arg)] = child
     return out
 
 
-def _alive(pid: int) -> bool:
-    """Whether ``pid`` is a live process (not gone, not a zombie)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def _bag_check(bag: Path) -> dict[str, Any]:
@@ -132,7 +114,7 @@ def kill_one_run(config_file: Path, out: Path, mode: str, victim: str, delay_s: 
                 pass
         children = children_of(script.pid)
         time.sleep(delay_s)
-        if script.poll() is not None or not _alive(children.get(victim, -1)):
+        if script.poll() is not None or not pid_alive(children.get(victim, -1)):
             result["error"] = "the run ended before the kill"
             return result
         os.kill(children[victim], signal.SIGKILL)
@@ -141,12 +123,12 @@ def kill_one_run(config_file: Path, out: Path, mode: str, victim: str, delay_s: 
         while script.poll() is None and time.monotonic() - killed < DEADLINE_S:
             now = time.monotonic()
             for name, pid in children.items():
-                if name not in gone and not _alive(pid):
+                if name not in gone and not pid_alive(pid):
                     gone[name] = now - killed
             time.sleep(POLL_S)
         exit_s = time.monotonic() - killed
         for name, pid in children.items():
-            if name not in gone and not _alive(pid):
+            if name not in gone and not pid_alive(pid):
                 gone[name] = exit_s
     finally:
         if script.poll() is None:
@@ -165,7 +147,7 @@ def kill_one_run(config_file: Path, out: Path, mode: str, victim: str, delay_s: 
         exit_status=script.returncode,
         kill_to_exit_s=exit_s,
         kill_to_node_exit_s=gone,
-        left_running=[n for n, p in children.items() if _alive(p)],
+        left_running=[n for n, p in children.items() if pid_alive(p)],
         message_on_stderr=f"node {victim} (pid {children[victim]}) died with exit status -9 (killed by SIGKILL)"
         in text,
         failed_node=(summary.get("failed_node") or {}).get("node"),

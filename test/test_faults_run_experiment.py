@@ -33,6 +33,7 @@ import pytest
 from ur5_smfc.bag.reader import BagReader
 from ur5_smfc.core.experiment import experiment_from_dict
 from ur5_smfc.launch.experiment_run import NodeDiedError, RunOptions, run_experiment
+from ur5_smfc.launch.process import child_processes, pid_alive
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "run_experiment.py"
@@ -43,34 +44,15 @@ EXPERIMENT = {"name": "fault", "trajectory": {"kind": "paper_2", "radius_m": 0.1
 NODE_NAMES = ("bag_recorder", "ur5_hardware", "smfc_controller", "ekf_ik", "trajectory_publisher")
 
 
-def _alive(pid: int) -> bool:
-    """Whether ``pid`` is a live process (not gone, not a zombie)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
 
 
 def _children(pid: int) -> dict[str, int]:
-    """The node processes started by ``pid``: {executable name: pid}, read from /proc."""
+    """The node processes started by ``pid``: {executable name: pid} (``child_processes``)."""
     out: dict[str, int] = {}
-    for entry in os.listdir("/proc"):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f"/proc/{entry}/stat") as f:
-                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
-            with open(f"/proc/{entry}/cmdline", "rb") as f:
-                argv = f.read().split(b"\0")
-        except (OSError, ValueError, IndexError):
-            continue
-        if ppid != pid:
-            continue
+    for child, argv in child_processes(pid).items():
         for arg in argv[:2]:
-            name = os.path.basename(arg.decode(errors="replace"))
-            if name in NODE_NAMES:
-                out[name] = int(entry)
+            if os.path.basename(arg) in NODE_NAMES:
+                out[os.path.basename(arg)] = child
     return out
 
 
@@ -143,7 +125,7 @@ def test_a_node_killed_mid_run_ends_the_run_naming_it_and_keeps_the_bag(tmp_path
                                      "ur5_hardware": -9, "bag_recorder": 0}
     assert summary["failed_node"] == {"node": "ur5_hardware", "pid": err.pid, "exit_status": -9}
     assert "died with exit status -9" in summary["failure"]
-    assert set(pids) == set(NODE_NAMES) and not any(_alive(pid) for pid in pids.values())
+    assert set(pids) == set(NODE_NAMES) and not any(pid_alive(pid) for pid in pids.values())
     # the bag is kept, complete, and holds every message up to the fault
     assert (tmp_path / "bag" / "metadata.yaml").is_file()
     counts = _check_bag_up_to_the_fault(tmp_path / "bag", config.steps)
@@ -185,7 +167,7 @@ def test_a_node_that_dies_while_starting_is_named_with_its_phase(tmp_path: Path)
     # interpreter's own start-up, when it came while they were still importing)
     assert set(summary["exit_codes"]) == set(NODE_NAMES) and summary["exit_codes"]["ekf_ik"] == 3
     assert None not in summary["exit_codes"].values(), summary["exit_codes"]
-    assert not any(_alive(pid) for pid in summary["pids"].values())
+    assert not any(pid_alive(pid) for pid in summary["pids"].values())
 
 
 @pytest.mark.stack
@@ -231,7 +213,7 @@ def test_the_script_exits_non_zero_naming_the_dead_node(tmp_path: Path) -> None:
     assert script.returncode == 1, (stdout_path.read_text(), text)
     pid = children["smfc_controller"]
     assert f"node smfc_controller (pid {pid}) died with exit status -9 (killed by SIGKILL) during the run" in text
-    assert not any(_alive(p) for p in children.values())
+    assert not any(pid_alive(p) for p in children.values())
     summary = json.loads((out / "summary.json").read_text())
     assert summary["failed_node"]["node"] == "smfc_controller"
     assert (out / "bag" / "metadata.yaml").is_file()

@@ -355,3 +355,12 @@ def test_a_node_whose_own_thread_failed_exits_with_status_1(lease: DomainLease) 
     )
     assert done.returncode == 1, done.stderr
     assert "on_shutdown ran" in done.stdout
+
+
+def test_child_processes_and_pid_alive_read_proc() -> None:
+    from ur5_smfc.launch.process import child_processes, pid_alive
+
+    children = child_processes(os.getppid())
+    assert os.getpid() in children and children[os.getpid()][0].endswith(("python", "python3", "python3.11"))
+    assert pid_alive(os.getpid()) and not pid_alive(2**22 + 12345)  # above the kernel's pid range
+    assert child_processes(2**22 + 12345) == {}

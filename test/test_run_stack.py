@@ -29,6 +29,7 @@ import yaml
 from ur5_smfc.core.errors import ConfigurationError
 from ur5_smfc.launch.environment import FASTDDS_PROFILE_VARIABLES, TRANSPORT_VARIABLE, attach_lines
 from ur5_smfc.launch.live_stack import LiveStackOptions, live_nodes
+from ur5_smfc.launch.process import child_processes
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "run_stack.py"
@@ -106,17 +107,6 @@ class _Lines:
                 return line
 
 
-def _children_of(pid: int) -> list[int]:
-    """The PIDs whose parent is ``pid`` (the script's node processes), read from /proc."""
-    out = []
-    for entry in os.listdir("/proc"):
-        if entry.isdigit():
-            with contextlib.suppress(OSError, IndexError, ValueError):
-                if int(Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
-                    out.append(int(entry))
-    return out
-
-
 def _user_environment() -> dict[str, str]:
     """This process's environment without anything of ROS or the project's DDS set-up: what a
     fresh shell of the user has (with the venv's python first on PATH)."""
@@ -160,7 +150,7 @@ def test_run_stack_is_attached_from_another_shell_and_follows_its_goal_until_sig
         try:
             code = stack.wait(timeout=STOP_DEADLINE_S)
         except subprocess.TimeoutExpired:
-            nodes = _children_of(stack.pid)  # ended by their PIDs too, not left running
+            nodes = list(child_processes(stack.pid))  # ended by their PIDs too, not left running
             stack.kill()
             stack.wait()
             for pid in nodes:

@@ -38,7 +38,9 @@ __all__ = [
     "GroupStop",
     "NodeProcess",
     "Stoppable",
+    "child_processes",
     "format_parameter_value",
+    "pid_alive",
     "read_peak_rss_mb",
     "resolve_executable",
     "ros_arguments",
@@ -153,6 +155,34 @@ def write_params_file(path: str | Path, parameters: Mapping[str, Mapping[str, ob
     doc = {node: {"ros__parameters": dict(params)} for node, params in parameters.items()}
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
+
+
+def child_processes(pid: int) -> dict[int, list[str]]:
+    """The live children of process ``pid``: {child pid: its argv}, read from /proc (a
+    process that ends while it is read is left out)."""
+    out: dict[int, list[str]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            if ppid != pid:
+                continue
+            with open(f"/proc/{entry}/cmdline", "rb") as f:
+                out[int(entry)] = [arg.decode(errors="replace") for arg in f.read().split(b"\0") if arg]
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether ``pid`` is a live process (not gone, not a zombie), from /proc."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
 
 
 def read_peak_rss_mb(pid: int) -> float | None:
