@@ -17,6 +17,7 @@ See ``docs/bags.md`` (the parameters and their defaults, completeness, stopping)
 from __future__ import annotations
 
 import importlib
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -303,11 +304,16 @@ class BagRecorder(Node):
         return on_message
 
     def _lost_callback(self, topic: str) -> Callable[[Any], None]:
+        logged_at = [-math.inf]  # steady time of this topic's last warning [s]
+
         def on_lost(info: Any) -> None:
-            self.lost[topic] = int(info.total_count)
-            if info.total_count_change:
-                self.get_logger().warn(f"{topic}: {info.total_count_change} messages lost before they were recorded "
-                                       f"({info.total_count} in all)", throttle_duration_sec=1.0)
+            # the change from the count held, not the event's own: events may come merged
+            previous, total = self.lost.get(topic, 0), int(info.total_count)
+            self.lost[topic] = total
+            if total > previous and time.monotonic() - logged_at[0] >= 1.0:  # the first always, then 1 a second
+                logged_at[0] = time.monotonic()
+                self.get_logger().warn(f"{topic}: {total - previous} messages lost before they were recorded "
+                                       f"({total} in all)")
 
         return on_lost
 
