@@ -338,14 +338,22 @@ def test_cancel_holds_the_arm_where_it_was(user: ActionUser) -> None:
     path = Path_(stamp, "quintic", Knot(0.0, held, np.zeros(6), np.zeros(6)), points)
     run = user.send(points, stamp_ns=stamp)
     user.wait_for_stamp(stamp + 800_000_000)
+    requested = user.stamps[-1]
     cancel = run.handle.cancel_goal_async()
     user.spin_until(cancel.done, "cancel response")
     user.wait_result(run)
     assert run.status == CANCELED and run.result.error_code == SUCCESSFUL
-    after = user.stamps[-1]
-    user.wait_for_stamp(after + 1_000_000_000)
-    hold = [r for s, r in user.state_reference if s > after][0]
-    assert all(np.array_equal(r, hold) for s, r in user.state_reference if s > after)
+    user.wait_for_stamp(user.stamps[-1] + 1_000_000_000)
+    # the controller's reference from the request on: it moves until the cancel acts (at the
+    # controller's newest state then, which the user may see later in lockstep, where the
+    # arm's time outruns the wall clock), then holds one point, unchanged, to the end
+    refs = [(s, r) for s, r in user.state_reference if s > requested]
+    hold = refs[-1][1]
+    first = next(i for i, (_, r) in enumerate(refs) if np.array_equal(r, hold))
+    assert all(np.array_equal(r, hold) for _, r in refs[first:])
+    after = refs[first][0]  # the first report of the hold
+    # JTC's hold position: the arm's measured position at a state between the request and then
+    assert any(np.array_equal(q, hold) for s, q in zip(user.stamps, user.positions) if requested <= s <= after)
     stamps = np.array(user.stamps)
     window = (stamps > after) & (stamps <= after + 1_000_000_000)
     deviation = np.max(np.abs(np.array(user.positions)[window] - hold), axis=1)
