@@ -46,7 +46,8 @@ from ur5_smfc.core.urdf import urdf_from_parameters
 from ur5_smfc.nodes.parameters import node_options, Param, declare_parameters, help_text, section  # noqa: I001
 from ur5_smfc.nodes.diagnostics import LEVELS, Status, diagnostic_array
 from ur5_smfc.nodes.qos import DIAGNOSTICS_QOS, LOCKSTEP_QOS
-from ur5_smfc.nodes.runtime import StopFlag, configuration_error, init_node_process, wall_timer, wants_help
+from ur5_smfc.nodes.runtime import (StopFlag, configuration_error, init_node_process, release_executor, wall_timer,
+                                    wants_help)
 from ur5_smfc.nodes.settings import BAG_RECORDER, RECORDED_TOPICS, ROBOT_DESCRIPTION_SOURCES, SUMMARIES
 
 __all__ = [
@@ -440,7 +441,8 @@ def main(args: Sequence[str] | None = None) -> int:
                 f"bag {recorder.bag.path} closed: {sum(counts.values())} messages ({listing})"
             )
             if executor is not None:
-                executor.remove_node(recorder)
+                release_executor(executor, recorder)
+                executor = None  # before the node's entities (release_executor)
             recorder.destroy_node()
         rclpy.try_shutdown()
         stop.restore()

@@ -42,6 +42,7 @@ from ur5_smfc.nodes.settings import TABLES
 
 __all__ = [
     "EXIT_OK", "EXIT_CONFIGURATION", "EXIT_FAILURE", "StopFlag", "configuration_error", "diagnostics_timer",
+    "release_executor",
     "init_node_process", "run_node", "wants_help", "wall_timer",
 ]
 
@@ -177,8 +178,19 @@ def run_node(
                 node.on_shutdown()
             finally:
                 if executor is not None:
-                    executor.remove_node(node)
+                    release_executor(executor, node)
+                    executor = None  # its last reference: it goes before the node's entities
                 node.destroy_node()
         rclpy.try_shutdown()
         stop.restore()
     return status
+
+
+def release_executor(executor: Any, node: Node) -> None:
+    """Take ``node`` out of its EventsExecutor and shut the executor down, before the node's
+    entities are destroyed; the caller then drops its reference. The EventsExecutor's
+    destructor touches the event handlers of the entities it served (rclpy issue 1644): run
+    after ``destroy_node``, it met an already freed handler once, a node's SIGSEGV at exit
+    after a peer had been killed (CI)."""
+    executor.remove_node(node)
+    executor.shutdown(timeout_sec=1.0)
