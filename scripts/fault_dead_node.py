@@ -37,7 +37,7 @@ from fault_common import ROOT, write_json
 
 from ur5_smfc.bag.errors import BagReadError
 from ur5_smfc.bag.reader import BagReader
-from ur5_smfc.launch.process import child_processes, pid_alive
+from ur5_smfc.launch.process import node_children, pid_alive
 
 __all__ = ["children_of", "kill_one_run", "main"]
 
@@ -49,13 +49,8 @@ DEADLINE_S = 300.0  # longest wait for one run's start, and for its end after th
 
 
 def children_of(pid: int) -> dict[str, int]:
-    """The node processes started by ``pid``: {executable name: pid} (``child_processes``)."""
-    out: dict[str, int] = {}
-    for child, argv in child_processes(pid).items():
-        for arg in argv[:2]:
-            if os.path.basename(arg) in NODE_NAMES:
-                out[os.path.basename(arg)] = child
-    return out
+    """The node processes started by ``pid``: {executable name: pid}."""
+    return node_children(pid, NODE_NAMES)
 
 
 

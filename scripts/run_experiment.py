@@ -22,7 +22,7 @@ from pathlib import Path
 from ur5_smfc.analysis.table3 import PAPER_TABLE3
 from ur5_smfc.core.errors import ConfigurationError, InfeasibleTrajectoryError, UnreachablePoseError
 from ur5_smfc.experiment_file import load_experiment
-from ur5_smfc.launch.environment import MAX_DOMAIN_ID
+from ur5_smfc.launch.environment import domain_id_argument
 from ur5_smfc.launch.errors import DomainUnavailableError
 from ur5_smfc.launch.experiment_run import RunError, RunOptions, run_folder_name, run_law
 from ur5_smfc.progress import ProgressBar, progress_unit
@@ -147,17 +147,6 @@ def _print_results(summary: dict) -> None:
         print(f"  warning               {warning}")
 
 
-def _domain_id(text: str) -> int:
-    """``--domain-id``: an integer ROS domain id in 0..232."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 0 <= value <= MAX_DOMAIN_ID:
-        raise argparse.ArgumentTypeError(f"{value} is not a ROS domain id in 0..{MAX_DOMAIN_ID}")
-    return value
-
-
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, run, print; see the module docstring."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -170,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="print the output directory this command line would write, and exit (nothing starts)")
     parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep", help="time mode")
     parser.add_argument("--law", choices=("smfc", "smc", "pd"), default=None, help="override the control law")
-    parser.add_argument("--domain-id", type=_domain_id, default=None, metavar="N",
+    parser.add_argument("--domain-id", type=domain_id_argument, default=None, metavar="N",
                         help="ROS domain to run in (refused while another run holds it); default: a free one, "
                              "printed at the start (an exported ROS_DOMAIN_ID is not used on its own)")
     parser.add_argument("--prefix", type=Path, default=None, help="ament install prefix with lib/ur5_smfc/<node>")

@@ -30,7 +30,7 @@ from pathlib import Path
 import yaml
 
 from ur5_smfc.core.errors import ConfigurationError
-from ur5_smfc.launch.environment import MAX_DOMAIN_ID
+from ur5_smfc.launch.environment import domain_id_argument
 from ur5_smfc.launch.errors import DomainUnavailableError, ProcessStartError, ReadinessTimeoutError
 from ur5_smfc.launch.experiment_run import describe_exit_status
 from ur5_smfc.launch.live_stack import DEFAULT_PARAMS_FILE, LiveStack, LiveStackOptions, NodeEndedError
@@ -42,17 +42,6 @@ __all__ = ["ATTACH_HEADER", "main"]
 ATTACH_HEADER = "attach from another shell (the project's venv active), with these lines:"
 
 
-def _domain_id(text: str) -> int:
-    """``--domain-id``: an integer ROS domain id in 0..232."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 0 <= value <= MAX_DOMAIN_ID:
-        raise argparse.ArgumentTypeError(f"{value} is not a ROS domain id in 0..{MAX_DOMAIN_ID}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The command line."""
     parser = argparse.ArgumentParser(prog="run_stack.py", description=__doc__,
@@ -60,7 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
                         help="lockstep: the hardware steps time once each command came; realtime: the 1 kHz wall clock")
     parser.add_argument("--law", choices=("smfc", "smc", "pd"), default=None, help="control law (default: the file's)")
-    parser.add_argument("--domain-id", type=_domain_id, default=None, metavar="N",
+    parser.add_argument("--domain-id", type=domain_id_argument, default=None, metavar="N",
                         help="ROS domain (refused while another run holds it); default: a free one")
     parser.add_argument("--with-reference", action="store_true",
                         help="also run ekf_ik and trajectory_publisher (the file's trajectory)")

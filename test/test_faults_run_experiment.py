@@ -33,7 +33,7 @@ import pytest
 from ur5_smfc.bag.reader import BagReader
 from ur5_smfc.core.experiment import experiment_from_dict
 from ur5_smfc.launch.experiment_run import NodeDiedError, RunOptions, run_experiment
-from ur5_smfc.launch.process import child_processes, pid_alive
+from ur5_smfc.launch.process import node_children, pid_alive
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "run_experiment.py"
@@ -47,13 +47,8 @@ NODE_NAMES = ("bag_recorder", "ur5_hardware", "smfc_controller", "ekf_ik", "traj
 
 
 def _children(pid: int) -> dict[str, int]:
-    """The node processes started by ``pid``: {executable name: pid} (``child_processes``)."""
-    out: dict[str, int] = {}
-    for child, argv in child_processes(pid).items():
-        for arg in argv[:2]:
-            if os.path.basename(arg) in NODE_NAMES:
-                out[os.path.basename(arg)] = child
-    return out
+    """The node processes started by ``pid``: {executable name: pid}."""
+    return node_children(pid, NODE_NAMES)
 
 
 def _check_bag_up_to_the_fault(bag: Path, steps_planned: int, controller_died: bool = False) -> dict[str, int]:

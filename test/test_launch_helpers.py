@@ -364,3 +364,22 @@ def test_child_processes_and_pid_alive_read_proc() -> None:
     assert os.getpid() in children and children[os.getpid()][0].endswith(("python", "python3", "python3.11"))
     assert pid_alive(os.getpid()) and not pid_alive(2**22 + 12345)  # above the kernel's pid range
     assert child_processes(2**22 + 12345) == {}
+
+
+def test_node_children_names_the_children_by_program() -> None:
+    from ur5_smfc.launch.process import child_processes, node_children
+
+    me = os.path.basename(child_processes(os.getppid())[os.getpid()][0])
+    assert node_children(os.getppid(), [me]).get(me) is not None
+    assert node_children(os.getppid(), ["no_such_node"]) == {}
+
+
+def test_the_domain_id_argument_is_an_integer_in_range() -> None:
+    import argparse
+
+    from ur5_smfc.launch.environment import MAX_DOMAIN_ID, domain_id_argument
+
+    assert domain_id_argument("0") == 0 and domain_id_argument(str(MAX_DOMAIN_ID)) == MAX_DOMAIN_ID
+    for bad, why in (("x", "not an integer"), ("-1", "not a ROS domain id"), (str(MAX_DOMAIN_ID + 1), "0..232")):
+        with pytest.raises(argparse.ArgumentTypeError, match=why):
+            domain_id_argument(bad)

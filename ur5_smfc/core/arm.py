@@ -393,22 +393,19 @@ class SimulatedArm:
             self._integrate(tau, True)
             return self._after_step(now_ns)
         if self.protective_stop:  # braked: no command is due while stopped, none is in time or late
-            p.pending = None
-            p.last_applied_stamp_ns = stamp
-            self._integrate(tau, True)
-            p.advanced = True
-            self.counts["stopped_periods"] += 1
-            return None
-        if now_ns >= self.t0_ns + (p.published_k + 1) * self._dt_ns:
-            # The next tick is due but has not run (late by less than a period, as a
-            # baseline sleep loop's wake-up may be without counting as missed): the answer
-            # still serves its period; counted for the stricter reading.
-            self.counts["answered_after_due_time"] += 1
+            outcome = "stopped_periods"
+        else:
+            outcome = "answered_in_time"
+            if now_ns >= self.t0_ns + (p.published_k + 1) * self._dt_ns:
+                # The next tick is due but has not run (late by less than a period, as a
+                # baseline sleep loop's wake-up may be without counting as missed): the answer
+                # still serves its period; counted for the stricter reading.
+                self.counts["answered_after_due_time"] += 1
         p.pending = None
         p.last_applied_stamp_ns = stamp
         self._integrate(tau, True)
         p.advanced = True
-        self.counts["answered_in_time"] += 1
+        self.counts[outcome] += 1
         return None
 
     # -- time ------------------------------------------------------------------------------------

@@ -47,6 +47,7 @@ __all__ = [
     "attach_lines",
     "child_environment",
     "dds_transport",
+    "domain_id_argument",
     "fastdds_profile_path",
     "transport_variables",
 ]
@@ -292,6 +293,23 @@ def fastdds_profile_path(directory: Path = DEFAULT_LOCK_DIR, transport: str = "u
             os.unlink(tmp)
         raise
     return path
+
+
+def domain_id_argument(text: str) -> int:
+    """An argparse ``type`` for ``--domain-id``: an integer ROS domain id in 0..:data:`MAX_DOMAIN_ID`.
+
+    Raises:
+        argparse.ArgumentTypeError: not an integer, or out of range.
+    """
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 0 <= value <= MAX_DOMAIN_ID:
+        raise argparse.ArgumentTypeError(f"{value} is not a ROS domain id in 0..{MAX_DOMAIN_ID}")
+    return value
 
 
 def dds_transport(base: Mapping[str, str] | None = None) -> str:

@@ -40,6 +40,7 @@ __all__ = [
     "Stoppable",
     "child_processes",
     "format_parameter_value",
+    "node_children",
     "pid_alive",
     "read_peak_rss_mb",
     "resolve_executable",
@@ -173,6 +174,18 @@ def child_processes(pid: int) -> dict[int, list[str]]:
                 out[int(entry)] = [arg.decode(errors="replace") for arg in f.read().split(b"\0") if arg]
         except (OSError, ValueError, IndexError):
             continue
+    return out
+
+
+def node_children(pid: int, names: Iterable[str]) -> dict[str, int]:
+    """The node processes ``pid`` started: {executable name: pid} for the children whose
+    program (first or second argument, the interpreter's script) is one of ``names``."""
+    wanted = set(names)
+    out: dict[str, int] = {}
+    for child, argv in child_processes(pid).items():
+        for arg in argv[:2]:
+            if os.path.basename(arg) in wanted:
+                out[os.path.basename(arg)] = child
     return out
 
 
